@@ -1,0 +1,43 @@
+"""The `sacrum-data` command line: thin commands over the sacrum_data library."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from sacrum_data import __version__
+from sacrum_data.cli import synth
+from sacrum_data.cli._common import state
+
+app = typer.Typer(
+    name="sacrum-data",
+    help="Turn robot-tracked ultrasound recordings of the lower back into versioned grid datasets.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command("synth", no_args_is_help=True)(synth.synth)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"sacrum-data {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def root(
+    debug: Annotated[bool, typer.Option("--debug", help="Show the full traceback of errors.")] = False,
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_show_version, is_eager=True, help="Print the version and exit."),
+    ] = False,
+) -> None:
+    """Turn robot-tracked ultrasound recordings of the lower back into versioned grid datasets."""
+    state.debug = debug
+
+
+def main() -> None:
+    """Entry point of the `sacrum-data` console script."""
+    app()
