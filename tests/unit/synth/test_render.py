@@ -1,0 +1,201 @@
+"""The B-mode renderer: determinism, physics sanity, geometry truth, anchored speckle, contact."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from sacrum_data.synth.anatomy import Anatomy, build_anatomy, draw_subject
+from sacrum_data.synth.render import FrameTruth, ImagingParams, Renderer, draw_imaging
+from sacrum_data.synth.speckle import AnchoredSpeckle
+
+PAPER_SHAPE = (280, 156)
+SMALL_SHAPE = (96, 64)
+
+
+@pytest.fixture(scope="module")
+def typical() -> tuple[Anatomy, ImagingParams]:
+    """A typical subject with the spine on X = 0 and calm imaging settings."""
+    params = draw_subject(np.random.default_rng(3), variability=0.3, lstv_probability=0.0)
+    params = dataclasses.replace(params, spine_offset_mm=0.0, spine_angle_deg=0.0, scoliosis_mm=0.0)
+    imaging = dataclasses.replace(
+        draw_imaging(np.random.default_rng(3), variability=0.3), coupling_quality=1.0
+    )
+    return build_anatomy(params), imaging
+
+
+@pytest.fixture(scope="module")
+def renderer(typical: tuple[Anatomy, ImagingParams]) -> Renderer:
+    return Renderer(*typical, seed=9, shape_px=PAPER_SHAPE)
+
+
+def _high_pass(image: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:
+    img = image.astype(np.float32)
+    return np.asarray(img - cv2.GaussianBlur(img, (0, 0), 6.0), dtype=np.float32)
+
+
+def _corr(a: npt.NDArray[np.floating], b: npt.NDArray[np.floating]) -> float:
+    return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+
+
+def test_render_is_deterministic(typical: tuple[Anatomy, ImagingParams]) -> None:
+    first = Renderer(*typical, seed=4, shape_px=SMALL_SHAPE)
+    second = Renderer(*typical, seed=4, shape_px=SMALL_SHAPE)
+    a, truth_a = first.render(10.0, -20.0, 0.05, contact=0.8, gain_db=1.5, frame_key=17)
+    first.render(30.0, 50.0, 0.0, frame_key=3)  # a warm cache must not change the result
+    b, truth_b = second.render(10.0, -20.0, 0.05, contact=0.8, gain_db=1.5, frame_key=17)
+    again, _ = first.render(10.0, -20.0, 0.05, contact=0.8, gain_db=1.5, frame_key=17)
+    assert a.shape == SMALL_SHAPE
+    assert a.dtype == np.uint8
+    assert a.tobytes() == b.tobytes() == again.tobytes()
+    assert truth_a == truth_b
+    other_key, _ = first.render(10.0, -20.0, 0.05, contact=0.8, gain_db=1.5, frame_key=18)
+    assert other_key.tobytes() != a.tobytes()
+    assert _corr(other_key.astype(float), a.astype(float)) > 0.9
+
+
+def test_imaging_params_are_json_ready_and_scale_with_variability() -> None:
+    rng = np.random.default_rng(1)
+    fields = dataclasses.asdict(draw_imaging(rng, variability=1.0))
+    assert all(type(v) is float for v in fields.values())
+    assert json.loads(json.dumps(fields)) == fields
+
+    def spread(variability: float) -> float:
+        r = np.random.default_rng(2)
+        return float(np.std([draw_imaging(r, variability=variability).gain_db for _ in range(200)]))
+
+    assert spread(0.3) < 0.5 * spread(1.0)
+
+
+def test_speckle_envelope_is_rayleigh() -> None:
+    speckle = AnchoredSpeckle(1, n_rows=300, sheet_spacing_mm=1.0)
+    re, im = speckle.field(-150, 300, elevation_mm=12.37)
+    assert float(np.mean(re * re + im * im)) == pytest.approx(1.0, abs=0.03)  # sheet blend keeps power
+    blurred_re = cv2.GaussianBlur(re, (0, 0), sigmaX=1.8, sigmaY=1.0)
+    blurred_im = cv2.GaussianBlur(im, (0, 0), sigmaX=1.8, sigmaY=1.0)
+    envelope = np.hypot(blurred_re, blurred_im)
+    assert float(envelope.mean() / envelope.std()) == pytest.approx(1.91, abs=0.08)
+
+
+def test_shadow_and_bone_brightness(renderer: Renderer) -> None:
+    image, truth = renderer.render(0.0, -30.0, 0.0)
+    echo = renderer.echo_db(0.0, -30.0, 0.0)
+    xs, ys = renderer.scanlines(0.0, -30.0, 0.0)
+    smp = renderer.anatomy.sample(xs, ys)
+    depth = renderer.row_depths_mm
+    cols = np.nonzero(np.isfinite(smp.bone_depth_mm) & (smp.cos_incidence > 0.8))[0]
+    assert cols.size > 100
+    above_db, below_db, above, line = [], [], [], []
+    for c in cols:
+        bone = smp.bone_depth_mm[c]
+        over, under = (
+            (depth > bone - 14.0) & (depth < bone - 4.0),
+            (depth > bone + 4.0) & (depth < bone + 14.0),
+        )
+        above_db.append(echo[over, c].mean())
+        below_db.append(echo[under, c].mean())
+        above.append(image[over, c].mean())
+        line.append(image[(depth > bone - 1.0) & (depth < bone + 1.0), c].max())
+    assert np.mean(above_db) - np.mean(below_db) > 20.0  # the shadow is > 20 dB below the muscle
+    assert np.mean(line) > np.mean(above) + 80.0  # bone far brighter than muscle
+    assert truth.f_sacrum > 0.9
+    assert truth.level == "S"
+
+
+def test_bright_line_sits_at_the_bone_depth(renderer: Renderer) -> None:
+    for x_mm, y_mm in ((0.0, -30.0), (80.0, -40.0), (20.0, -45.0)):
+        image, _ = renderer.render(x_mm, y_mm, 0.0)
+        xs, ys = renderer.scanlines(x_mm, y_mm, 0.0)
+        smp = renderer.anatomy.sample(xs, ys)
+        depth = renderer.row_depths_mm
+        errors = []
+        for c in np.nonzero(np.isfinite(smp.bone_depth_mm) & (smp.cos_incidence > 0.8))[0]:
+            rows = np.nonzero(np.abs(depth - smp.bone_depth_mm[c]) < 5.0)[0]
+            errors.append(depth[rows[np.argmax(image[rows, c])]] - smp.bone_depth_mm[c])
+        assert len(errors) > 50
+        assert float(np.median(np.abs(errors))) < 1.0
+
+
+def test_typical_truth_landmarks(renderer: Renderer) -> None:
+    assert renderer.truth_at(0.0, -30.0, 0.0).f_sacrum > 0.9
+    for x_mm in (-80.0, 80.0):
+        truth = renderer.truth_at(x_mm, -40.0, 0.0)
+        assert truth.f_ilium > 0.7
+        assert truth.f_sacrum == 0.0
+        assert truth.level == "ilium"
+    assert renderer.truth_at(0.0, 70.0, 0.0).level in {"L4", "L3"}
+    assert renderer.truth_at(110.0, 120.0, 0.0) == FrameTruth(0.0, 0.0, 0.0, 0.0, 1.0, "none")
+
+
+@pytest.mark.parametrize("variability", [1.0, 1.5])
+def test_no_sacrum_far_lateral_or_cranial(variability: float) -> None:
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        params = draw_subject(rng, variability=variability, lstv_probability=0.25)
+        r = Renderer(
+            build_anatomy(params), draw_imaging(rng, variability=variability), seed=1, shape_px=(32, 64)
+        )
+        for x_mm in np.arange(-120.0, 121.0, 10.0):
+            for y_mm in np.arange(-110.0, 150.0, 10.0):
+                if abs(x_mm) >= 90.0 or y_mm >= 60.0:
+                    assert r.truth_at(float(x_mm), float(y_mm), 0.0).f_sacrum == 0.0
+
+
+def test_truth_at_matches_render(renderer: Renderer) -> None:
+    for pose in ((0.0, -30.0, 0.0), (40.0, 70.0, 0.1), (-60.0, -20.0, -0.2), (5.0, 10.0, 1.5)):
+        _, truth = renderer.render(*pose, contact=0.7)
+        assert renderer.truth_at(*pose, contact=0.7) == truth
+        assert all(type(v) is float for v in truth[:5])
+
+
+def test_speckle_moves_with_the_probe(renderer: Renderer) -> None:
+    shift = round(0.5 / renderer.aperture_mm * (PAPER_SHAPE[1] - 1))
+    first, _ = renderer.render(100.0, 120.0, 0.0, frame_key=1)
+    along, _ = renderer.render(100.0, 120.5, 0.0, frame_key=2)
+    assert _corr(first[:, shift:].astype(float), along[:, :-shift].astype(float)) > 0.9
+    across, _ = renderer.render(102.0, 120.0, 0.0, frame_key=2)
+    deep = slice(120, None)  # below the fascia lines: speckle and tissue texture only
+    assert _corr(_high_pass(first)[deep], _high_pass(across)[deep]) < 0.3
+
+
+def test_probe_in_the_air_shows_no_tissue(renderer: Renderer) -> None:
+    image, truth = renderer.render(0.0, -30.0, 0.0, contact=0.0)
+    assert truth.f_contact == 0.0
+    assert truth.f_bone == 0.0
+    assert truth.f_sacrum == 0.0
+    depth = renderer.row_depths_mm
+    assert image[depth > 30.0].mean() < 15.0
+    assert image[depth < 10.0].max() > 150  # ring-down lines near the face
+
+
+def test_lifting_probe_loses_contact_at_the_ends_first(renderer: Renderer) -> None:
+    fractions = [renderer.truth_at(0.0, -30.0, 0.0, contact=c).f_contact for c in (1.0, 0.6, 0.3, 0.0)]
+    assert fractions[0] == 1.0
+    assert fractions[-1] == 0.0
+    assert fractions == sorted(fractions, reverse=True)
+    image, truth = renderer.render(0.0, -30.0, 0.0, contact=0.3)
+    assert 0.3 < truth.f_contact < 0.9
+    band = (renderer.row_depths_mm > 20.0) & (renderer.row_depths_mm < 30.0)  # tissue, below ring-down
+    ends = np.c_[image[band, :8], image[band, -8:]]
+    assert ends.mean() < 0.5 * image[band, 70:86].mean()
+
+
+def test_high_bmi_lowers_the_bone_contrast(typical: tuple[Anatomy, ImagingParams]) -> None:
+    anatomy, imaging = typical
+    obese = build_anatomy(dataclasses.replace(anatomy.params, bmi=36.0, fat_mm=22.0))
+
+    def bone_minus_muscle_db(a: Anatomy) -> float:
+        r = Renderer(a, imaging, seed=2, shape_px=PAPER_SHAPE)
+        echo = r.echo_db(0.0, -30.0, 0.0)
+        bone = r.anatomy.sample(*r.scanlines(0.0, -30.0, 0.0)).bone_depth_mm
+        depth = r.row_depths_mm[:, None]
+        at_bone = np.where(np.abs(depth - bone[None, :]) < 1.0, echo, -np.inf).max(axis=0)
+        muscle = np.where((depth > bone - 14.0) & (depth < bone - 4.0), echo, np.nan)
+        return float(np.median(at_bone) - np.nanmedian(muscle))
+
+    assert bone_minus_muscle_db(obese) < bone_minus_muscle_db(anatomy) - 5.0
