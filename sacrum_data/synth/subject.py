@@ -1,0 +1,253 @@
+"""One synthetic subject: draw everything, render the session, write its recordings and hidden truth."""
+
+from __future__ import annotations
+
+import datetime as dt
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from sacrum_data.synth.anatomy import Anatomy, build_anatomy, draw_subject
+from sacrum_data.synth.bag_writer import PoseContainer, StaticTransform, write_pose_recording
+from sacrum_data.synth.grabber import GrabbedFrames, GrabberClock, draw_grabber_clock, simulate_grabber
+from sacrum_data.synth.presets import Preset
+from sacrum_data.synth.render import FrameTruth, ImagingParams, Renderer, draw_imaging
+from sacrum_data.synth.robot import (
+    RobotSetup,
+    add_pose_noise,
+    draw_pose_stamps,
+    draw_robot_setup,
+    patient_xy_mm,
+    probe_poses_in_base,
+)
+from sacrum_data.synth.screen import ScreenComposer, ScreenSettings
+from sacrum_data.synth.trajectory import Trajectory, TrajectorySamples, build_trajectory, draw_sweep_plan
+from sacrum_data.synth.truth import SubjectTruth, write_truth
+from sacrum_data.synth.video_writer import GrabberVideoWriter, VideoCodec, video_suffix
+
+FloatArray = npt.NDArray[np.float64]
+Progress = Callable[[int, int], None]
+
+POSE_TOPIC = "/robot/probe_pose"
+BASE_FRAME = "iiwa_link_0"
+FLANGE_FRAME = "iiwa_link_ee"
+PROBE_FRAME = "us_probe"
+N_SWEEPS = 11
+EPOCH_2025 = int(dt.datetime(2025, 1, 6, tzinfo=dt.UTC).timestamp())
+
+
+@dataclass(frozen=True)
+class SynthOptions:
+    """How a cohort is written: the preset and the file formats."""
+
+    preset: Preset
+    container: PoseContainer = PoseContainer.MCAP
+    codec: VideoCodec = VideoCodec.H264
+
+
+@dataclass(frozen=True)
+class SubjectSummary:
+    """What was written for one subject."""
+
+    subject_id: str
+    n_frames: int
+    n_poses: int
+    duration_s: float
+    has_timestamps: bool
+    n_goal_bins: int
+
+
+@dataclass(frozen=True)
+class _Session:
+    """Everything drawn for one subject before anything is rendered."""
+
+    anatomy: Anatomy
+    imaging: ImagingParams
+    trajectory: Trajectory
+    setup: RobotSetup
+    clock: GrabberClock
+    frames: GrabbedFrames
+    epoch_ns: int
+    has_timestamps: bool
+    render_seed: int
+    gain_per_sweep_db: FloatArray
+
+
+def synthesize_subject(
+    out_dir: Path,
+    subject_id: str,
+    seed: int,
+    index: int,
+    options: SynthOptions,
+    progress: Progress | None = None,
+) -> SubjectSummary:
+    """Write `out_dir/<subject_id>/` and `out_dir/_truth/<subject_id>/`, each via a staging folder.
+
+    The same (seed, index, options) gives identical truth and identical pose messages.
+    """
+    session = _draw_session(seed, index, options.preset)
+    stage = out_dir / f".staging-{subject_id}"
+    truth_stage = out_dir / "_truth" / f".staging-{subject_id}"
+    for path in (stage, truth_stage):
+        shutil.rmtree(path, ignore_errors=True)
+        path.mkdir(parents=True)
+    stamp = dt.datetime.fromtimestamp(session.epoch_ns // 10**9, dt.UTC)
+    n_poses = _write_poses(stage, stamp, session, options)
+    video = stage / f"capture_{stamp:%Y%m%d_%H%M%S}{video_suffix(options.codec)}"
+    truths = _write_video(video, subject_id, session, options, progress)
+    if session.has_timestamps:
+        _write_timestamps(video.with_suffix(".timestamps.csv"), session)
+    truth = SubjectTruth(
+        subject_id=subject_id,
+        seed=seed,
+        index=index,
+        preset=options.preset.name.value,
+        anatomy=session.anatomy,
+        imaging=session.imaging,
+        trajectory=session.trajectory,
+        setup=session.setup,
+        clock=session.clock,
+        frames=session.frames,
+        frame_truth=truths,
+        epoch_ns=session.epoch_ns,
+        has_timestamps=session.has_timestamps,
+    )
+    n_goals = write_truth(truth_stage, truth, _renderer(session, options.preset))
+    for staged, final in ((stage, out_dir / subject_id), (truth_stage, out_dir / "_truth" / subject_id)):
+        shutil.rmtree(final, ignore_errors=True)
+        staged.rename(final)
+    return SubjectSummary(
+        subject_id,
+        len(session.frames.capture_s),
+        n_poses,
+        session.trajectory.duration_s,
+        session.has_timestamps,
+        n_goals,
+    )
+
+
+def _draw_session(seed: int, index: int, preset: Preset) -> _Session:
+    """Draw the subject, the scanner settings, the robot's scan and the grabber's clock."""
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
+    params = draw_subject(
+        streams[0], variability=preset.variability, lstv_probability=preset.lstv_probability
+    )
+    imaging = draw_imaging(streams[1], variability=preset.variability)
+    trajectory = build_trajectory(draw_sweep_plan(streams[2], preset, n_sweeps=N_SWEEPS), preset)
+    setup = draw_robot_setup(streams[3], preset, N_SWEEPS)
+    clock = draw_grabber_clock(streams[4], preset, trajectory.duration_s)
+    frames = simulate_grabber(streams[4], clock, preset)
+    extra = streams[5]
+    epoch_s = EPOCH_2025 + int(extra.integers(0, 300)) * 86400 + int(extra.integers(8 * 3600, 17 * 3600))
+    return _Session(
+        anatomy=build_anatomy(params),
+        imaging=imaging,
+        trajectory=trajectory,
+        setup=setup,
+        clock=clock,
+        frames=frames,
+        epoch_ns=epoch_s * 10**9 + int(extra.integers(0, 10**9)),
+        has_timestamps=bool(extra.random() < preset.timestamps_probability),
+        render_seed=int(extra.integers(0, 2**31)),
+        gain_per_sweep_db=extra.normal(0.0, 1.0 * preset.variability, N_SWEEPS),
+    )
+
+
+def _renderer(session: _Session, preset: Preset) -> Renderer:
+    return Renderer(
+        session.anatomy, session.imaging, seed=session.render_seed, shape_px=preset.image_shape_px
+    )
+
+
+def _write_poses(stage: Path, stamp: dt.datetime, session: _Session, options: SynthOptions) -> int:
+    """The robot's pose recording: PoseStamped in metres in the base frame, plus /tf_static."""
+    rng = np.random.default_rng(np.random.SeedSequence([session.render_seed, 1]))
+    t_s, repeats = draw_pose_stamps(rng, options.preset, session.trajectory.duration_s)
+    samples = session.trajectory.sample(t_s)
+    position_mm, quat = probe_poses_in_base(t_s, samples, session.setup, session.anatomy.skin_height_mm)
+    position_mm, quat = add_pose_noise(rng, position_mm, quat, options.preset)
+    stamp_ns = session.epoch_ns + np.round(t_s * 1e9).astype(np.int64)
+    log_ns = stamp_ns + np.round(rng.exponential(0.8e6, t_s.size) + 2e5).astype(np.int64)
+    calibration = StaticTransform(FLANGE_FRAME, PROBE_FRAME, (0.0, 0.0, 0.112), (0.0, 0.0, 0.0, 1.0))
+    name = (
+        f"rosbag2_{stamp:%Y_%m_%d-%H_%M_%S}"
+        if options.container != PoseContainer.BAG
+        else f"{stamp:%Y-%m-%d-%H-%M-%S}"
+    )
+    write_pose_recording(
+        stage,
+        name,
+        options.container,
+        topic=POSE_TOPIC,
+        frame_id=BASE_FRAME,
+        stamp_ns=np.repeat(stamp_ns, repeats),
+        log_time_ns=np.repeat(log_ns, repeats),
+        position_m=np.repeat(position_mm, repeats, axis=0) * 1e-3,
+        orientation_xyzw=np.repeat(quat, repeats, axis=0),
+        static_transforms=[calibration],
+        static_log_time_ns=int(log_ns[0]),
+    )
+    return int(repeats.sum())
+
+
+def _write_video(
+    path: Path, subject_id: str, session: _Session, options: SynthOptions, progress: Progress | None
+) -> list[FrameTruth]:
+    """Render every grabbed frame (once per scanner image) onto the screen and encode it."""
+    frames = session.frames
+    samples = session.trajectory.sample(frames.acquisition_s)
+    px, py = patient_xy_mm(samples, session.setup)
+    renderer = _renderer(session, options.preset)
+    composer = ScreenComposer(_screen_settings(subject_id, session))
+    truths: list[FrameTruth] = []
+    image: npt.NDArray[np.uint8] | None = None
+    n = len(frames.capture_s)
+    with GrabberVideoWriter(path, options.codec) as writer:
+        for i in range(n):
+            if image is None or not frames.is_duplicate[i]:
+                image, truth = _render_frame(renderer, session, samples, px, py, i)
+            truths.append(truth)
+            writer.write(composer.compose(image, float(frames.capture_s[i] - frames.capture_s[0])))
+            if progress is not None and (i % 200 == 0 or i + 1 == n):
+                progress(i + 1, n)
+    return truths
+
+
+def _render_frame(
+    renderer: Renderer, session: _Session, samples: TrajectorySamples, px: FloatArray, py: FloatArray, i: int
+) -> tuple[npt.NDArray[np.uint8], FrameTruth]:
+    sweep = int(samples.sweep[i])
+    gain = float(session.gain_per_sweep_db[sweep]) if sweep >= 0 else 0.0
+    return renderer.render(
+        float(px[i]),
+        float(py[i]),
+        0.0,
+        contact=float(samples.contact[i]),
+        gain_db=gain,
+        frame_key=int(session.frames.scan_index[i]),
+    )
+
+
+def _screen_settings(subject_id: str, session: _Session) -> ScreenSettings:
+    rng = np.random.default_rng(session.render_seed)
+    return ScreenSettings(
+        subject_label=f"ID {subject_id}",
+        gain_percent=int(rng.integers(40, 70)),
+        dynamic_range_db=int(rng.choice([55, 60, 65])),
+        frequency_mhz=5.0,
+        depth_cm=7.0,
+        frame_rate_hz=round(session.clock.scanner_rate_hz),
+        start_clock_s=float(session.epoch_ns // 10**9 % 86400),
+    )
+
+
+def _write_timestamps(path: Path, session: _Session) -> None:
+    """The grabber's per-frame timestamps on the robot clock: `frame_index,timestamp_ns`."""
+    stamps = session.epoch_ns + np.round(session.frames.timestamp_s * 1e9).astype(np.int64)
+    with path.open("w", encoding="utf-8") as f:
+        f.write("frame_index,timestamp_ns\n")
+        f.writelines(f"{i},{t}\n" for i, t in enumerate(stamps.tolist()))
