@@ -29,11 +29,15 @@ pytest: install
 
 test: lint typecheck pytest
 
+# The newcomer's path, as far as it is built: a small synthetic cohort (reused when it is there).
+DEMO ?= demo
 demo: install
-	$(BIN)/python -m sacrum_data.demo
+	@if [ -d $(DEMO)/raw/S03 ]; then echo "reusing the synthetic cohort in $(DEMO)/raw"; \
+	else $(BIN)/sacrum-data synth $(DEMO)/raw --subjects 3 --seed 1 --preset tiny --force; fi
+	@echo "raw recordings: $(DEMO)/raw/S01 .. S03 (video, pose bag, timestamps); hidden truth: $(DEMO)/raw/_truth"
 
 bench: install
-	$(BIN)/python bench/synth_cohort.py
+	$(BIN)/python bench/synth_cohort.py --subjects 34 --preset paper --out bench/out/cohort
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build *.egg-info
