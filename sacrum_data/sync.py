@@ -1,0 +1,231 @@
+"""Clock alignment of video frames to robot poses, and pose interpolation at frame times."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
+from scipy.ndimage import median_filter
+from scipy.signal import correlate
+from scipy.spatial.transform import Rotation, Slerp
+
+from sacrum_data.errors import SyncError
+from sacrum_data.records import PoseTrack
+from sacrum_data.sweeps import SweepLayout
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+GRID_S = 0.005
+"""Resolution of the motion signals that are correlated (5 ms, a sixth of a frame at 30 fps)."""
+EDGE_S = 2.0
+LOCAL_SEARCH_S = 0.5
+
+
+class SyncMethod(StrEnum):
+    """How the frame times on the robot clock were found, in order of preference."""
+
+    TIMESTAMPS = "timestamps-csv"
+    """Per-frame timestamps from the grabber's sidecar file."""
+    BAG_FRAMES = "bag-frames"
+    """Frames recorded in the bag itself, with header stamps."""
+    SESSION_START = "session-video-start"
+    """`video_start_ns` given in session.yaml, plus the video's presentation times."""
+    IMAGE_MOTION = "image-motion"
+    """Estimated: image motion matched against the probe's sweeps."""
+
+
+@dataclass(frozen=True)
+class SyncConfig:
+    """Limits of the motion-based estimate."""
+
+    min_confidence: float = 0.5
+    """Correlation of image motion with sweep motion below which the estimate is an error."""
+    accept_low_confidence: bool = False
+    """Use an estimate below `min_confidence` anyway (it is still reported and flagged)."""
+
+
+@dataclass(frozen=True)
+class SyncResult:
+    """Frame times on the robot clock and how trustworthy they are."""
+
+    method: SyncMethod
+    frame_time_ns: IntArray
+    """(N,) robot-clock time of every frame."""
+    offset_ns: int
+    """Robot-clock time of the video's presentation time 0."""
+    residual_ms: float
+    """Spread of the frame times around one constant offset (jitter, drift, drops)."""
+    confidence: float
+    """1 for recorded timestamps; for an estimate, the correlation it rests on."""
+    notes: tuple[str, ...] = ()
+
+
+def sync_from_timestamps(pts_ns: IntArray, stamps_ns: IntArray, method: SyncMethod) -> SyncResult:
+    """Frames that came with their own robot-clock timestamps (sidecar file or bag messages)."""
+    if len(stamps_ns) != len(pts_ns):
+        raise SyncError(f"{len(stamps_ns)} timestamps for {len(pts_ns)} video frames.")
+    offsets = stamps_ns - pts_ns
+    offset = int(np.median(offsets))
+    residual = float(np.sqrt(np.mean((offsets - offset).astype(np.float64) ** 2)) * 1e-6)
+    return SyncResult(method, stamps_ns.astype(np.int64), offset, residual, 1.0)
+
+
+def sync_from_start(pts_ns: IntArray, video_start_ns: int) -> SyncResult:
+    """Frames timed by a known start time of the video on the robot clock."""
+    return SyncResult(SyncMethod.SESSION_START, pts_ns + video_start_ns, video_start_ns, 0.0, 1.0)
+
+
+def sync_from_motion(
+    pts_ns: IntArray, motion: FloatArray, layout: SweepLayout, config: SyncConfig
+) -> SyncResult:
+    """Estimate frame times by matching image motion to the sweeps: moving images while sweeping, still ones
+    in the pauses and in the air.
+
+    Raises:
+        SyncError: if the match is ambiguous or weak and low confidence is not accepted.
+    """
+    video_s = (pts_ns - pts_ns[0]) * 1e-9
+    image = _image_signal(video_s, motion)
+    robot_t0 = layout.sweeps[0].start_ns - int(EDGE_S * 2e9)
+    robot = _sweep_signal(layout, robot_t0)
+    lag, ratio = _best_lag(image, robot)
+    offset_s = lag * GRID_S + robot_t0 * 1e-9 - pts_ns[0] * 1e-9
+    confidence = _overlap_correlation(image, robot, lag)
+    notes = [f"image-motion match: correlation {confidence:.2f}, next-best peak {ratio:.0%} of the best"]
+    # Shifting by one sweep period still overlaps all sweeps but one, so a true match's runner-up is
+    # about (n - 1) / n of it; ambiguity shows as a runner-up closer than half a sweep's share.
+    ambiguous = ratio > 1.0 - 0.5 / len(layout.sweeps)
+    if (confidence < config.min_confidence or ambiguous) and not config.accept_low_confidence:
+        raise SyncError(
+            f"Could not time the video from image motion (correlation {confidence:.2f}, next-best peak "
+            f"{ratio:.0%} of the best). Provide <video>.timestamps.csv or video_start_ns in session.yaml, "
+            "or pass --accept-sync to use the estimate anyway."
+        )
+    local = _local_offsets(image, robot, lag, layout, robot_t0, pts_ns[0])
+    times_s, offsets_s = local if local[0].size else (np.array([0.0]), np.array([offset_s]))
+    frame_offset_s = np.interp(pts_ns * 1e-9, times_s, offsets_s)
+    residual = _line_residual_ms(times_s, offsets_s)
+    notes.append(f"per-sweep offsets span {np.ptp(offsets_s) * 1e3:.0f} ms (drops or drift)")
+    frame_time = np.round(pts_ns + frame_offset_s * 1e9).astype(np.int64)
+    return SyncResult(
+        SyncMethod.IMAGE_MOTION, frame_time, round(offset_s * 1e9), residual, confidence, tuple(notes)
+    )
+
+
+def _image_signal(video_s: FloatArray, motion: FloatArray) -> FloatArray:
+    """Image motion on the uniform grid, robustly normalised; duplicate frames filtered out."""
+    smooth = median_filter(motion.astype(np.float64), size=5, mode="nearest")
+    low, high = np.percentile(smooth, [10, 90])
+    level = np.clip((smooth - low) / max(high - low, 1e-9), 0.0, 1.0)
+    grid = np.arange(0.0, video_s[-1], GRID_S)
+    index = np.clip(np.searchsorted(video_s, grid, side="right") - 1, 0, len(level) - 1)
+    signal: FloatArray = level[index]
+    return signal - float(signal.mean())
+
+
+def _sweep_signal(layout: SweepLayout, t0_ns: int) -> FloatArray:
+    """1 while the probe sweeps, 0 otherwise, on the grid from `t0_ns`."""
+    end_s = (layout.sweeps[-1].end_ns - t0_ns) * 1e-9 + 2 * EDGE_S
+    grid = np.arange(0.0, end_s, GRID_S)
+    signal: FloatArray = np.zeros_like(grid)
+    for sweep in layout.sweeps:
+        signal[(grid >= (sweep.start_ns - t0_ns) * 1e-9) & (grid <= (sweep.end_ns - t0_ns) * 1e-9)] = 1.0
+    return signal - float(signal.mean())
+
+
+def _best_lag(image: FloatArray, robot: FloatArray) -> tuple[int, float]:
+    """Lag (grid steps) of the robot signal into the image signal, and the next-best peak's ratio."""
+    corr = correlate(image, robot, mode="full", method="fft")
+    lags = np.arange(-len(robot) + 1, len(image))
+    best = int(np.argmax(corr))
+    away = np.abs(lags - lags[best]) > EDGE_S / GRID_S
+    second = float(corr[away].max()) if away.any() else 0.0
+    near = np.abs(lags - lags[best]) <= EDGE_S / GRID_S
+    centre = _plateau_centre(lags[near], corr[near])
+    return -round(centre), max(second, 0.0) / max(float(corr[best]), 1e-12)
+
+
+def _overlap_correlation(image: FloatArray, robot: FloatArray, lag: int) -> float:
+    """Pearson correlation of the two signals where they overlap at `lag`."""
+    start = max(0, -lag)
+    a = image[start:]
+    b = robot[start + lag : start + lag + len(a)]
+    a = a[: len(b)]
+    if len(a) < 10 or a.std() == 0 or b.std() == 0:
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def _local_offsets(
+    image: FloatArray, robot: FloatArray, lag: int, layout: SweepLayout, robot_t0: int, pts0_ns: int
+) -> tuple[FloatArray, FloatArray]:
+    """Per-sweep refinement around the global lag: (video time of each sweep's centre, its offset) in s."""
+    reach = int(LOCAL_SEARCH_S / GRID_S)
+    times, offsets = [], []
+    for sweep in layout.sweeps:
+        a = max(int(((sweep.start_ns - robot_t0) * 1e-9 - EDGE_S) / GRID_S), 0)
+        b = min(int(((sweep.end_ns - robot_t0) * 1e-9 + EDGE_S) / GRID_S), len(robot))
+        shifts = np.arange(-reach, reach + 1)
+        scores = np.array([_window_score(image, robot, a, b, lag + int(d)) for d in shifts])
+        if not np.isfinite(scores).any():
+            continue
+        d_best = _plateau_centre(shifts, scores)
+        offset_s = (lag + d_best) * GRID_S + robot_t0 * 1e-9 - pts0_ns * 1e-9
+        centre_robot_s = (sweep.start_ns + sweep.end_ns) / 2 * 1e-9
+        times.append(centre_robot_s - offset_s)
+        offsets.append(offset_s)
+    return np.array(times), np.array(offsets)
+
+
+def _window_score(image: FloatArray, robot: FloatArray, a: int, b: int, lag: int) -> float:
+    """Mean product of the robot window [a, b) and the image signal it falls on at `lag`."""
+    lo, hi = max(a, lag), min(b, lag + len(image))
+    if hi - lo < (b - a) // 2:
+        return -np.inf
+    window = robot[lo:hi] - robot[lo:hi].mean()
+    piece = image[lo - lag : hi - lag]
+    return float(np.dot(piece - piece.mean(), window)) / (hi - lo)
+
+
+def _plateau_centre(shifts: IntArray, scores: FloatArray) -> float:
+    """The middle of the best scores: correlating boxes of unequal width peaks in a plateau, not a point."""
+    best = np.nanmax(scores)
+    top = shifts[scores >= best - 1e-6 * abs(best)]
+    return float(top.mean())
+
+
+def _line_residual_ms(times_s: FloatArray, offsets_s: FloatArray) -> float:
+    if len(times_s) < 3:
+        return 0.0
+    fit = np.polyval(np.polyfit(times_s, offsets_s, 1), times_s)
+    return float(np.sqrt(np.mean((offsets_s - fit) ** 2)) * 1e3)
+
+
+def interpolate_poses(
+    track: PoseTrack, time_ns: IntArray, max_gap_ns: int
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Poses at `time_ns` (N,): position linear, orientation SLERP.
+
+    Returns:
+        Positions (N, 3) mm, quaternions (N, 4) x, y, z, w, and whether each time had poses within
+        `max_gap_ns` on both sides (False: no pose for that frame; its values are NaN).
+    """
+    t = track.timestamp_ns
+    after = np.searchsorted(t, time_ns, side="left")
+    inside = (time_ns >= t[0]) & (time_ns <= t[-1])
+    hi = np.clip(after, 1, len(t) - 1)
+    gap = t[hi] - t[hi - 1]
+    exact = (after < len(t)) & (t[np.clip(after, 0, len(t) - 1)] == time_ns)
+    valid = inside & ((gap <= max_gap_ns) | exact)
+    rel = (t - t[0]).astype(np.float64)
+    query = (time_ns[valid] - t[0]).astype(np.float64)
+    position = np.full((len(time_ns), 3), np.nan)
+    quat = np.full((len(time_ns), 4), np.nan)
+    position[valid] = np.stack([np.interp(query, rel, track.position_mm[:, k]) for k in range(3)], axis=1)
+    if valid.any():
+        quat[valid] = Slerp(rel, Rotation.from_quat(track.orientation_xyzw))(query).as_quat()
+    return position, quat, valid

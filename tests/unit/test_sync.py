@@ -1,0 +1,104 @@
+"""Clock alignment and pose interpolation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sacrum_data.errors import SyncError
+from sacrum_data.records import PoseCandidate, PoseKind, PoseTrack
+from sacrum_data.sweeps import SweepConfig, find_sweeps
+from sacrum_data.sync import (
+    SyncConfig,
+    SyncMethod,
+    interpolate_poses,
+    sync_from_motion,
+    sync_from_start,
+    sync_from_timestamps,
+)
+from sacrum_data.synth.grabber import draw_grabber_clock, simulate_grabber
+from sacrum_data.synth.presets import get_preset
+from sacrum_data.synth.robot import draw_robot_setup, probe_poses_in_base
+from sacrum_data.synth.trajectory import build_trajectory, draw_sweep_plan
+
+SOURCE = PoseCandidate("/pose", "geometry_msgs/msg/PoseStamped", PoseKind.MESSAGE, 0, 100.0, True)
+EPOCH = 1_700_000_000 * 10**9
+
+
+def _flat(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.zeros_like(x)
+
+
+def _session(seed: int, **changes: object):  # type: ignore[no-untyped-def]
+    preset = dataclasses.replace(get_preset("paper"), **changes)  # type: ignore[arg-type]
+    rng = np.random.default_rng(seed)
+    trajectory = build_trajectory(draw_sweep_plan(rng, preset), preset)
+    setup = draw_robot_setup(rng, preset, 11)
+    t = np.arange(0.0, trajectory.duration_s, 1 / 250.0)
+    position, quat = probe_poses_in_base(t, trajectory.sample(t), setup, _flat)
+    stamps = EPOCH + np.round(t * 1e9).astype(np.int64)
+    track = PoseTrack(stamps, stamps, position, quat, SOURCE)
+    clock = draw_grabber_clock(rng, preset, trajectory.duration_s)
+    frames = simulate_grabber(rng, clock, preset)
+    shown = trajectory.sample(frames.acquisition_s)
+    motion = np.where(shown.in_sweep_motion, 1.0, 0.05) + rng.normal(0, 0.05, len(frames.capture_s))
+    motion[frames.is_duplicate] = 0.0
+    return track, frames, clock, motion
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_motion_sync_recovers_the_offset_within_a_frame(seed: int) -> None:
+    track, frames, _, motion = _session(seed)
+    layout = find_sweeps(track, SweepConfig())
+    pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
+    result = sync_from_motion(pts, motion, layout, SyncConfig())
+    assert result.method == SyncMethod.IMAGE_MOTION
+    shown_ns = EPOCH + np.round(frames.acquisition_s * 1e9).astype(np.int64)
+    sweeping = np.zeros(len(shown_ns), dtype=bool)
+    for sweep in layout.sweeps:
+        sweeping |= (shown_ns >= sweep.start_ns) & (shown_ns <= sweep.end_ns)
+    error_ms = np.abs(result.frame_time_ns - shown_ns)[sweeping] * 1e-6
+    # A frame shows the scanner's latest image, up to 1 / 20 Hz old, and CFR video hides drops: what
+    # remains is well under a bin (about 12 mm at 20 mm/s is 600 ms).
+    assert np.median(error_ms) < 1000 / 30
+    assert np.percentile(error_ms, 98) < 200
+    assert result.confidence > 0.7
+
+
+def test_motion_sync_refuses_a_video_that_does_not_match() -> None:
+    track, _, _, motion = _session(0)
+    layout = find_sweeps(track, SweepConfig())
+    pts = np.round(np.arange(len(motion)) / 30 * 1e9).astype(np.int64)
+    noise = np.random.default_rng(5).random(len(motion))
+    with pytest.raises(SyncError, match="Could not time the video from image motion"):
+        sync_from_motion(pts, noise, layout, SyncConfig())
+
+
+def test_timestamps_and_start() -> None:
+    pts = np.arange(100, dtype=np.int64) * 33_333_333
+    stamps = pts + 5 * 10**9 + np.random.default_rng(0).integers(-1000, 1000, 100)
+    result = sync_from_timestamps(pts, stamps, SyncMethod.TIMESTAMPS)
+    assert result.offset_ns == pytest.approx(5 * 10**9, abs=1000)
+    assert result.residual_ms < 0.01
+    assert np.array_equal(result.frame_time_ns, stamps)
+    start = sync_from_start(pts, 7)
+    assert np.array_equal(start.frame_time_ns, pts + 7)
+    with pytest.raises(SyncError, match="99 timestamps for 100 video frames"):
+        sync_from_timestamps(pts, stamps[:99], SyncMethod.TIMESTAMPS)
+
+
+def test_interpolation_is_linear_and_slerp_and_drops_frames_in_gaps() -> None:
+    t = np.array([0, 10, 20, 500, 510], dtype=np.int64) * 10**6
+    position = np.array([[0, 0, 0], [10, 0, 0], [20, 0, 0], [20, 0, 0], [20, 0, 0]], dtype=np.float64)
+    rot = Rotation.from_euler("z", np.array([0, 90, 180, 180, 180])[:, None], degrees=True)
+    track = PoseTrack(t, t, position, rot.as_quat(), SOURCE)
+    query = np.array([5, 15, 100, 505, 600, -1], dtype=np.int64) * 10**6
+    pos, quat, valid = interpolate_poses(track, query, max_gap_ns=100 * 10**6)
+    assert valid.tolist() == [True, True, False, True, False, False]
+    assert pos[0] == pytest.approx([5, 0, 0])
+    angle = Rotation.from_quat(quat[1]).as_euler("xyz", degrees=True)[2]
+    assert angle == pytest.approx(135.0)
+    assert np.isnan(pos[2]).all()
