@@ -1,0 +1,1 @@
+"""Readers for raw recordings: one module per kind of source."""
