@@ -37,8 +37,13 @@ _LOG = logging.getLogger(__name__)
 # FFmpeg's AVColorSpace value for SMPTE 170M (BT.601). PyAV's `Colorspace` enum holds swscale's
 # SWS_CS_* constants instead (its SMPTE170M is 5, which as an AVColorSpace means BT470BG).
 _AVCOL_SPC_SMPTE170M = 6
-_X264_PRESET = "superfast"
+_X264_PRESET = "ultrafast"
+"""A cohort encodes about 200k frames; ultrafast is twice superfast's speed on these screens."""
+_X264_PARAMS = "bframes=2"
+"""ultrafast alone drops B-frames; grabbers' encoders use them, and readers must cope with reordering."""
 _X264_CRF = "20"
+_GRAY_TO_LIMITED = np.round(16 + np.arange(256) * 219 / 255).astype(np.uint8)
+"""Full-range gray levels to BT.601 limited-range luma, the mapping swscale applies."""
 _MPEG4_QSCALE = 2
 _MPEG4_MAX_BIT_RATE = 20_000_000
 _KEYFRAME_INTERVAL_S = 2
@@ -98,7 +103,7 @@ def _configure_stream(stream: VideoStream, codec: VideoCodec, fps: int, is_color
     context.color_primaries = ColorPrimaries.SMPTE170M
     context.color_trc = ColorTrc.SMPTE170M
     if codec is VideoCodec.H264:
-        stream.options = {"preset": _X264_PRESET, "crf": _X264_CRF}
+        stream.options = {"preset": _X264_PRESET, "crf": _X264_CRF, "x264-params": _X264_PARAMS}
     else:
         # A fixed quantiser, like `ffmpeg -q:v 2`; the bit rate only bounds the rate controller.
         context.qmin = _MPEG4_QSCALE
@@ -108,6 +113,8 @@ def _configure_stream(stream: VideoStream, codec: VideoCodec, fps: int, is_color
 
 def _to_video_frame(frame: npt.NDArray[np.uint8], pix_fmt: str) -> av.VideoFrame:
     """Convert a gray (H, W) or BGR (H, W, 3) uint8 array into a frame of the stream's format."""
+    if pix_fmt == "yuv420p" and frame.ndim == 2:
+        return _gray_to_yuv420p(frame)
     source = av.VideoFrame.from_ndarray(
         np.ascontiguousarray(frame), format="gray" if frame.ndim == 2 else "bgr24"
     )
@@ -118,6 +125,15 @@ def _to_video_frame(frame: npt.NDArray[np.uint8], pix_fmt: str) -> av.VideoFrame
     if source.format.name != pix_fmt:
         return source.reformat(format=pix_fmt)
     return source
+
+
+def _gray_to_yuv420p(gray: npt.NDArray[np.uint8]) -> av.VideoFrame:
+    """Gray straight into limited-range planes (neutral chroma): 3x faster than a swscale reformat."""
+    height, width = gray.shape
+    planes = np.empty((height * 3 // 2, width), dtype=np.uint8)
+    planes[:height] = _GRAY_TO_LIMITED[gray]
+    planes[height:] = 128
+    return av.VideoFrame.from_ndarray(planes, format="yuv420p")
 
 
 class GrabberVideoWriter:
