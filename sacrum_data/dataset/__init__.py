@@ -1,0 +1,48 @@
+"""The grid dataset, format version 1: writing (atomic, incremental), reading and validating it."""
+
+from sacrum_data.dataset.commit import StaleVersionError
+from sacrum_data.dataset.hashing import hash_file
+from sacrum_data.dataset.reader import Dataset, FrameShape, GridShape, HistoryEntry, open_dataset
+from sacrum_data.dataset.schema import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    LABEL_COLUMNS,
+    TABLES,
+    HistoryAction,
+    Split,
+    TableName,
+)
+from sacrum_data.dataset.validate import Problem, validate_dataset
+from sacrum_data.dataset.writer import (
+    DatasetInfo,
+    SourceFile,
+    SubjectGrid,
+    existing_source_hashes,
+    update_tables,
+    write_subjects,
+)
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "LABEL_COLUMNS",
+    "TABLES",
+    "Dataset",
+    "DatasetInfo",
+    "FrameShape",
+    "GridShape",
+    "HistoryAction",
+    "HistoryEntry",
+    "Problem",
+    "SourceFile",
+    "Split",
+    "StaleVersionError",
+    "SubjectGrid",
+    "TableName",
+    "existing_source_hashes",
+    "hash_file",
+    "open_dataset",
+    "update_tables",
+    "validate_dataset",
+    "write_subjects",
+]
