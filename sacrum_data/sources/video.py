@@ -1,0 +1,768 @@
+"""Frame sources of a recording: the frame grabber's video file or a PNG sequence, as timed gray frames.
+
+Video files are decoded with PyAV (FFmpeg), in one sequential pass without seeking, because:
+
+* timestamps are exact: each frame's ``pts`` in the stream's time base (1/90000, 1/15360, 1/1000, ...)
+  becomes integer nanoseconds, also for variable-rate streams and B-frame reordering (OpenCV only
+  offers float milliseconds, and frame seeking in OpenCV lands frames off on long-GOP H.264);
+* FFmpeg decodes H.264 (OpenCV's wheel cannot even write it), MPEG-4 part 2, MJPEG, FFV1 and the rest,
+  in MP4, MOV, Matroska and AVI;
+* the colour range is ours to handle. A Y plane holds limited (MPEG, 16-235) or full (JPEG, 0-255)
+  levels; decoders that convert for you guess, and a wrong guess shifts every gray level (research
+  notes, "luma range"). Here each frame is converted by its own tags: full range (``yuvj*`` formats or
+  a JPEG range tag) is kept, limited range is stretched to 0-255, an unspecified range on YUV is
+  treated as limited (FFmpeg's convention). Gray pixel formats (FFV1 ``gray``) hold the values as
+  they are unless tagged limited. RGB formats (screen-capture codecs, FFV1 ``bgr0``) become BT.601
+  luma, ``0.299 R + 0.587 G + 0.114 B``, as ``cv2.cvtColor`` computes it. For 8-bit YUV the Y plane
+  is used directly (one table look-up per pixel), so conversion adds little to the decode time.
+
+Damaged files: frames are yielded while they decode; the first frame that fails (an FFmpeg decode
+error, a frame the decoder marks corrupt) ends the pass with ``VideoDecodeError``, whose
+``frames_decoded`` says how many good frames came before, so a caller may keep them; skipping a bad
+frame and going on would shift every later frame index against the timestamp sidecar. A file that
+ends early without a decode error is caught by its header: fewer frames than an MP4/MOV sample table
+holds, or (Matroska, AVI) a last frame that ends well before the header's duration. Not caught: a
+damaged Matroska cluster that the demuxer silently skips (the frames in it are missing, the others
+keep their true pts), and a recording cut off before its header was finalised; a timestamp sidecar
+with more rows than frames decoded reveals both. Decoding uses FFmpeg's frame threading, which can
+turn a decode error into such an early end; the header checks then report it.
+
+PNG sequences: a folder of numbered PNGs with a table ``frames.csv``, columns
+``frame_index,filename,timestamp_ns`` (``filename`` relative to the PNG folder, ``timestamp_ns`` on the
+robot clock, frame indices 0..n-1, times strictly increasing). 16-bit images are mapped to 8 bits by
+a fixed scale, ``round(v * 255 / (2**significant_bits - 1))`` (full 16-bit scale by default, as PNG
+stores samples), never by each frame's own min/max, so gray levels stay comparable across frames.
+
+A video's per-frame timestamps on the robot clock come from a sidecar ``<stem>.timestamps.csv`` (or
+``<name>.timestamps.csv``) with columns ``frame_index,timestamp_ns``; see ``read_frame_timestamps``.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import logging
+import re
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from fractions import Fraction
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import av
+import av.error
+import cv2
+import numpy as np
+import numpy.typing as npt
+from av.codec.context import ThreadType
+from av.container import InputContainer
+from av.video.reformatter import ColorRange
+from av.video.stream import VideoStream
+
+from sacrum_data.crop import CropBox, check_crop_box
+from sacrum_data.errors import RecordingError
+
+__all__ = [
+    "FRAMES_TABLE_NAME",
+    "TIMESTAMPS_SUFFIX",
+    "VIDEO_SUFFIXES",
+    "ChannelOrder",
+    "LumaRange",
+    "PngSequence",
+    "VideoDecodeError",
+    "VideoFrame",
+    "VideoInfo",
+    "convert_to_gray8",
+    "find_png_sequences",
+    "find_timestamps_sidecar",
+    "find_videos",
+    "iter_png_frames",
+    "iter_video_frames",
+    "probe_video",
+    "read_frame_timestamps",
+    "read_png_sequence",
+]
+
+_LOG = logging.getLogger(__name__)
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
+"""File suffixes taken as videos (compared in lower case)."""
+TIMESTAMPS_SUFFIX = ".timestamps.csv"
+FRAMES_TABLE_NAME = "frames.csv"
+_NS_PER_S = 1_000_000_000
+_INT64_MAX = 2**63 - 1
+_MAX_LISTED_PROBLEMS = 10
+_MISSING_TAIL_S = 0.25
+"""More video than this missing before the container's duration means a truncated file."""
+_MKV_DURATION = re.compile(r"(\d+):(\d\d):(\d\d(?:\.\d+)?)")
+"""The DURATION tag FFmpeg's Matroska muxer writes per track, e.g. '00:01:02.033000000'."""
+
+
+class LumaRange(StrEnum):
+    """The range of a stream's luma samples, as its header tags it."""
+
+    LIMITED = "limited"
+    """MPEG / TV range: black 16, white 235 (8-bit)."""
+    FULL = "full"
+    """JPEG / PC range: black 0, white 255."""
+    UNSPECIFIED = "unspecified"
+    """No tag: YUV is then read as limited range, gray formats as full range."""
+
+
+class ChannelOrder(StrEnum):
+    """The channel order of a colour array handed to ``convert_to_gray8``."""
+
+    BGR = "bgr"
+    RGB = "rgb"
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What a video's header says, read without decoding a frame."""
+
+    path: Path
+    container: str
+    """FFmpeg's demuxer name, e.g. ``'mov,mp4,m4a,3gp,3g2,mj2'`` or ``'matroska,webm'``."""
+    codec: str
+    """FFmpeg's decoder name, e.g. ``'h264'``, ``'mpeg4'``, ``'mjpeg'``, ``'ffv1'``."""
+    pix_fmt: str
+    width_px: int
+    height_px: int
+    nominal_fps: float | None
+    """The average (or, lacking it, the guessed) frame rate; None when the header has neither."""
+    time_base: Fraction
+    """Seconds per pts tick."""
+    duration_s: float | None
+    frame_count: int | None
+    """The MP4/MOV sample count; None for Matroska and AVI (whose length counts time-base ticks,
+    skipped frames included): count by decoding."""
+    luma_range: LumaRange
+
+
+@dataclass(frozen=True, slots=True)
+class VideoFrame:
+    """One decoded frame: its index, its presentation time and its gray pixels.
+
+    Attributes:
+        index: Position among the source's frames in presentation order, from 0.
+        pts_ns: Presentation time in ns: the container clock for videos, the robot clock for PNG
+            sequences and image messages.
+        gray: (H, W) uint8 pixels; only the crop box when one was given.
+    """
+
+    index: int
+    pts_ns: int
+    gray: npt.NDArray[np.uint8]
+
+
+class VideoDecodeError(RecordingError):
+    """A video stopped decoding part-way; the frames before the damage were yielded.
+
+    Attributes:
+        frames_decoded: How many frames decoded without error before the damaged one.
+    """
+
+    def __init__(self, message: str, *, frames_decoded: int = 0) -> None:
+        super().__init__(message)
+        self.frames_decoded = frames_decoded
+
+
+@dataclass(frozen=True)
+class PngSequence:
+    """A PNG sequence's table: one file and one robot-clock time per frame, in frame-index order."""
+
+    folder: Path
+    table: Path
+    files: tuple[Path, ...]
+    timestamp_ns: npt.NDArray[np.int64]
+    """(N,) strictly increasing."""
+
+
+def probe_video(path: Path) -> VideoInfo:
+    """Read a video's header: size, codec, container, rate, time base and what it says of length.
+
+    Args:
+        path: The video file.
+
+    Returns:
+        The header facts; nothing is decoded.
+
+    Raises:
+        RecordingError: The file is missing, empty, not a video FFmpeg can read, or has no video stream.
+    """
+    path = Path(path)
+    container, stream = _open_video(path)
+    with container:
+        context = stream.codec_context
+        time_base = stream.time_base or Fraction(1, 1)
+        rate = stream.average_rate or stream.guessed_rate
+        pix_fmt = context.pix_fmt or ""
+        return VideoInfo(
+            path=path,
+            container=container.format.name,
+            codec=context.name,
+            pix_fmt=pix_fmt,
+            width_px=context.width,
+            height_px=context.height,
+            nominal_fps=float(rate) if rate else None,
+            time_base=time_base,
+            duration_s=_duration_s(stream, container),
+            frame_count=_frame_count(stream, container),
+            luma_range=_luma_range(pix_fmt, context.color_range),
+        )
+
+
+def iter_video_frames(path: Path, *, every: int = 1, box: CropBox | None = None) -> Iterator[VideoFrame]:
+    """Decode a video in one pass and yield gray frames with exact presentation times.
+
+    Every frame is decoded (inter-frame codecs need them all); only the yielded ones are converted.
+
+    Args:
+        path: The video file.
+        every: Yield frames whose index is a multiple of ``every`` (1: all frames).
+        box: Convert and keep only this region of each frame (saves time and memory).
+
+    Yields:
+        Frames in presentation order; ``index`` counts all decoded frames, also the skipped ones.
+
+    Raises:
+        RecordingError: The file cannot be opened, holds no frames, or changes size mid-stream.
+        VideoDecodeError: Decoding failed part-way (see the module notes); frames before were yielded.
+        ConfigError: ``box`` does not fit inside the frames.
+        ValueError: ``every`` is not positive.
+    """
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    path = Path(path)
+    container, stream = _open_video(path)
+    with container:
+        check = _StreamCheck(path, stream, box)
+        index = 0
+        try:
+            for frame in container.decode(stream):
+                pts = check.frame(frame, index)
+                if index % every == 0:
+                    yield VideoFrame(index, check.to_ns(pts), _frame_to_gray(frame, box))
+                index += 1
+        except av.error.FFmpegError as error:
+            raise _decode_error(path, index, f"fails to decode ({error.strerror or error})") from error
+        check.complete(index, container)
+
+
+def _open_video(path: Path) -> tuple[InputContainer, VideoStream]:
+    """Open ``path`` for decoding its first video stream."""
+    if not path.is_file():
+        what = "is a folder, not a video file" if path.is_dir() else "does not exist"
+        raise RecordingError(f"Video '{path}' {what}. Check the path.")
+    if path.stat().st_size == 0:
+        raise RecordingError(f"Video '{path}' is empty (0 bytes); the recording was not saved. Re-export it.")
+    try:
+        container = av.open(str(path), mode="r")
+    except av.error.FFmpegError as error:
+        raise RecordingError(
+            f"Video '{path}' cannot be read by FFmpeg ({error.strerror or error}). It is not a video, or "
+            f"it is truncated (an MP4/MOV whose recording was interrupted lacks its index); re-export it."
+        ) from error
+    if not container.streams.video:
+        kinds = [stream.type for stream in container.streams]
+        container.close()
+        raise RecordingError(f"'{path}' holds no video stream (streams: {kinds}). Choose the video file.")
+    stream = container.streams.video[0]
+    # Frame threading decodes H.264 ~1.4x faster on 2 cores. It can turn a decode error into a
+    # silent early end of stream (seen with FFV1 in Matroska); _StreamCheck.complete reports that.
+    stream.thread_type = ThreadType.AUTO
+    return container, stream
+
+
+class _StreamCheck:
+    """Per-frame checks of one decoding pass, and the pts -> ns conversion of its stream."""
+
+    def __init__(self, path: Path, stream: VideoStream, box: CropBox | None) -> None:
+        self._path, self._stream, self._box = path, stream, box
+        time_base = stream.time_base or Fraction(1, 1)
+        self._time_base = time_base
+        self._tick_ns, self._ticks = time_base.numerator * _NS_PER_S, time_base.denominator
+        self._shape_hw: tuple[int, int] | None = None
+        self._last_pts: int | None = None
+        self._last_step = 0
+
+    def to_ns(self, pts: int) -> int:
+        """``pts`` ticks as integer ns, rounded half up: exact for any rational time base."""
+        return (2 * pts * self._tick_ns + self._ticks) // (2 * self._ticks)
+
+    def frame(self, frame: av.VideoFrame, index: int) -> int:
+        """Check a decoded frame and return its pts; raise where decoding must stop."""
+        pts = frame.pts if frame.pts is not None else frame.best_effort_timestamp
+        if frame.is_corrupt or pts is None:
+            problem = "is marked corrupt by the decoder" if frame.is_corrupt else "has no timestamp"
+            raise _decode_error(self._path, index, problem)
+        shape_hw = (frame.height, frame.width)
+        if self._shape_hw is None:
+            self._shape_hw = shape_hw
+            if self._box is not None:
+                check_crop_box(self._box, shape_hw, source=f"video '{self._path}'")
+        elif shape_hw != self._shape_hw:
+            raise RecordingError(
+                f"Video '{self._path}' changes size at frame {index}: {frame.width} x {frame.height}, the "
+                f"first frames were {self._shape_hw[1]} x {self._shape_hw[0]}. Re-encode it at one size."
+            )
+        if self._last_pts is not None and pts <= self._last_pts:
+            _LOG.warning(
+                "Video '%s': pts does not increase at frame %d (%d after %d)",
+                self._path,
+                index,
+                pts,
+                self._last_pts,
+            )
+        if self._last_pts is not None:
+            self._last_step = pts - self._last_pts
+        self._last_pts = pts
+        return pts
+
+    def complete(self, decoded: int, container: InputContainer) -> None:
+        """Raise if the pass ended early: no frames, or fewer than the file says it holds.
+
+        MP4/MOV store an exact sample count. Matroska stores none and AVI counts time-base ticks,
+        so there the end of the last frame is compared with the duration in the header, which a
+        file cut short after it was finished still carries.
+        """
+        path = self._path
+        if decoded == 0:
+            raise RecordingError(f"Video '{path}' holds no decodable frames. Re-export the recording.")
+        stream = self._stream
+        problem = ""
+        if "mp4" in container.format.name:
+            if stream.frames and decoded < stream.frames:
+                problem = f"its index announces {stream.frames}"
+        elif self._last_pts is not None:
+            rate = stream.average_rate or stream.guessed_rate
+            # The last frame lasts as long as the step before it (AVI's nominal rate may be a tick).
+            interval_s = max(1 / float(rate) if rate else 0.0, float(self._last_step * self._time_base))
+            start_ticks = stream.start_time or 0
+            end_s = float((self._last_pts - start_ticks) * self._time_base) + interval_s
+            duration_s = _stream_duration_s(stream, container)
+            # The container's duration may include a longer audio track: allow more slack there.
+            slack_s = 2.5 * interval_s if duration_s is not None else max(_MISSING_TAIL_S, 3 * interval_s)
+            duration_s = _duration_s(stream, container)
+            if duration_s is not None and duration_s - end_s > slack_s:
+                problem = f"the last one ends at {end_s:.3f} s and the header says {duration_s:.3f} s"
+        if problem:
+            raise VideoDecodeError(
+                f"Video '{path}' ended after {decoded} frames but {problem}: the file is truncated. "
+                f"Re-export it, or keep the first {decoded} frames if that is enough.",
+                frames_decoded=decoded,
+            )
+        _LOG.debug("Decoded %d frames from %s", decoded, path)
+
+
+def _frame_count(stream: VideoStream, container: InputContainer) -> int | None:
+    """The header's frame count where it is exact: MP4/MOV sample tables (AVI counts ticks)."""
+    return (stream.frames or None) if "mp4" in container.format.name else None
+
+
+def _duration_s(stream: VideoStream, container: InputContainer) -> float | None:
+    """The video's duration as the header gives it; None when it gives none."""
+    own = _stream_duration_s(stream, container)
+    if own is not None:
+        return own
+    return container.duration / av.time_base if container.duration else None
+
+
+def _stream_duration_s(stream: VideoStream, container: InputContainer) -> float | None:
+    """The video stream's own duration: AVI length, MP4/MOV track duration, Matroska DURATION tag."""
+    if container.format.name == "avi" and stream.frames and stream.time_base:
+        # AVI's stream length counts time-base ticks; FFmpeg's duration is what the data holds.
+        return float(stream.frames * stream.time_base)
+    if stream.duration and stream.time_base:
+        return float(stream.duration * stream.time_base)
+    tag = _MKV_DURATION.fullmatch(str(stream.metadata.get("DURATION", "")))
+    if tag:
+        hours, minutes, seconds = tag.groups()
+        return 3600 * int(hours) + 60 * int(minutes) + float(seconds)
+    return None
+
+
+def _decode_error(path: Path, index: int, problem: str) -> VideoDecodeError:
+    return VideoDecodeError(
+        f"Video '{path}': frame {index} {problem}; {index} frames before it decoded. The file is damaged "
+        f"or truncated: re-export it, or keep the first {index} frames if that is enough.",
+        frames_decoded=index,
+    )
+
+
+class _Route(StrEnum):
+    LUMA_PLANE = "luma_plane"
+    """8-bit luma alone in plane 0 (planar or semi-planar YUV, gray): read it directly."""
+    RGB = "rgb"
+    """RGB, paletted or Bayer: convert to BGR, then compute luma."""
+    SWSCALE = "swscale"
+    """Anything else (packed YUV, more than 8 bits): let swscale make full-range gray."""
+
+
+@lru_cache(maxsize=64)
+def _route(pix_fmt: str) -> _Route:
+    fmt = av.VideoFormat(pix_fmt)
+    if fmt.is_rgb or fmt.has_palette or fmt.is_bayer:
+        return _Route.RGB
+    in_plane0 = [c for c in fmt.components if c.plane == 0]
+    if len(in_plane0) == 1 and in_plane0[0].is_luma and in_plane0[0].bits == 8 and not fmt.is_big_endian:
+        return _Route.LUMA_PLANE
+    return _Route.SWSCALE
+
+
+def _is_gray_format(pix_fmt: str) -> bool:
+    return len(av.VideoFormat(pix_fmt).components) == 1 or pix_fmt.startswith(("gray", "ya"))
+
+
+def _luma_range(pix_fmt: str, color_range: int) -> LumaRange:
+    if color_range == ColorRange.JPEG or pix_fmt.startswith("yuvj"):
+        return LumaRange.FULL
+    if color_range == ColorRange.MPEG:
+        return LumaRange.LIMITED
+    return LumaRange.UNSPECIFIED
+
+
+@lru_cache(maxsize=64)
+def _is_full_range(pix_fmt: str, color_range: int) -> bool:
+    luma = _luma_range(pix_fmt, color_range)
+    if luma is LumaRange.UNSPECIFIED:
+        return _is_gray_format(pix_fmt)
+    return luma is LumaRange.FULL
+
+
+def _limited_to_full_lut() -> npt.NDArray[np.uint8]:
+    levels = (np.arange(256, dtype=np.float64) - 16.0) * 255.0 / 219.0
+    return np.clip(np.round(levels), 0, 255).astype(np.uint8)
+
+
+_LIMITED_TO_FULL = _limited_to_full_lut()
+
+
+def _frame_to_gray(frame: av.VideoFrame, box: CropBox | None) -> npt.NDArray[np.uint8]:
+    """Full-range 8-bit gray of ``frame`` (only ``box`` of it, when given), a new (H, W) array."""
+    pix_fmt = frame.format.name
+    route = _route(pix_fmt)
+    full_range = _is_full_range(pix_fmt, frame.color_range)
+    if route is _Route.LUMA_PLANE:
+        plane = frame.planes[0]
+        rows = np.frombuffer(memoryview(plane), np.uint8, count=plane.line_size * plane.height)
+        luma = rows.reshape(plane.height, plane.line_size)[:, : frame.width]
+        if box is not None:
+            luma = luma[box.slices]
+        return luma.copy() if full_range else np.asarray(cv2.LUT(luma, _LIMITED_TO_FULL), dtype=np.uint8)
+    if route is _Route.RGB:
+        bgr = frame.to_ndarray(format="bgr24")
+        if box is not None:
+            bgr = bgr[box.slices]
+        return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    source_range = ColorRange.JPEG if full_range else ColorRange.MPEG
+    gray = frame.reformat(format="gray", src_color_range=source_range, dst_color_range=ColorRange.JPEG)
+    pixels = np.asarray(gray.to_ndarray(), dtype=np.uint8)
+    return pixels[box.slices].copy() if box is not None else pixels
+
+
+def convert_to_gray8(
+    image: npt.NDArray[Any],
+    *,
+    order: ChannelOrder = ChannelOrder.BGR,
+    significant_bits: int = 16,
+) -> npt.NDArray[np.uint8]:
+    """Convert a decoded image array (PNG, image message) to 8-bit gray.
+
+    Colour becomes BT.601 luma (``cv2.cvtColor``); alpha is dropped; 16-bit values are mapped by the
+    fixed scale ``round(v * 255 / (2**significant_bits - 1))``, values above the top clipped to 255.
+
+    Args:
+        image: (H, W), (H, W, 1), (H, W, 2) gray+alpha, (H, W, 3) or (H, W, 4) colour; uint8 or uint16.
+        order: Channel order of a colour image.
+        significant_bits: Bits used by 16-bit samples (16: full scale; 12 for 12-bit data stored unscaled).
+
+    Returns:
+        A new (H, W) uint8 array.
+
+    Raises:
+        ValueError: Unsupported dtype, layout or bit count.
+    """
+    if image.dtype not in (np.uint8, np.uint16) or image.ndim not in (2, 3):
+        raise ValueError(f"Cannot make gray of an array of shape {image.shape} and dtype {image.dtype}")
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    gray: npt.NDArray[Any]
+    if channels in (1, 2):
+        gray = image if image.ndim == 2 else image[:, :, 0]
+    elif channels in (3, 4):
+        rgb = order is ChannelOrder.RGB
+        code = {3: (cv2.COLOR_BGR2GRAY, cv2.COLOR_RGB2GRAY), 4: (cv2.COLOR_BGRA2GRAY, cv2.COLOR_RGBA2GRAY)}
+        gray = np.asarray(cv2.cvtColor(np.ascontiguousarray(image), code[channels][rgb]))
+    else:
+        raise ValueError(f"Cannot make gray of an image with {channels} channels")
+    if gray.dtype == np.uint16:
+        return np.asarray(_sixteen_to_eight_lut(significant_bits)[gray], dtype=np.uint8)
+    return np.array(gray, dtype=np.uint8, copy=True)
+
+
+@lru_cache(maxsize=8)
+def _sixteen_to_eight_lut(significant_bits: int) -> npt.NDArray[np.uint8]:
+    if not 1 <= significant_bits <= 16:
+        raise ValueError(f"significant_bits must be 1..16, got {significant_bits}")
+    top = 2**significant_bits - 1
+    levels: npt.NDArray[np.float64] = np.minimum(np.arange(65536, dtype=np.float64), top) * 255.0 / top
+    return np.rint(levels).astype(np.uint8)
+
+
+def find_videos(folder: Path) -> list[Path]:
+    """List the video files directly in ``folder`` (by suffix, hidden files skipped), sorted by name.
+
+    Raises:
+        RecordingError: ``folder`` is not a folder.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"Recording folder '{folder}' does not exist or is not a folder.")
+    return sorted(
+        p
+        for p in folder.iterdir()
+        if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES and not p.name.startswith(".")
+    )
+
+
+def find_timestamps_sidecar(video: Path) -> Path | None:
+    """Return the per-frame timestamp table of ``video``, or None when it has none.
+
+    Accepted names: ``<stem>.timestamps.csv`` (``capture.timestamps.csv`` for ``capture.mp4``) and
+    ``<name>.timestamps.csv`` (``capture.mp4.timestamps.csv``).
+
+    Raises:
+        RecordingError: Both names exist, so which one holds the times is ambiguous.
+    """
+    video = Path(video)
+    found = [
+        p
+        for p in (
+            video.with_name(video.stem + TIMESTAMPS_SUFFIX),
+            video.with_name(video.name + TIMESTAMPS_SUFFIX),
+        )
+        if p.is_file()
+    ]
+    if len(found) > 1:
+        raise RecordingError(
+            f"Video '{video}' has two timestamp sidecars, '{found[0].name}' and '{found[1].name}'. "
+            "Remove one."
+        )
+    return found[0] if found else None
+
+
+def read_frame_timestamps(path: Path) -> npt.NDArray[np.int64]:
+    """Read a video's timestamp sidecar: a CSV with header ``frame_index,timestamp_ns``.
+
+    One row per decoded frame; rows may come in any order, extra columns are ignored. Checked:
+    integers, frame indices exactly 0..n-1 once each, times strictly increasing with the index.
+
+    Args:
+        path: The CSV file.
+
+    Returns:
+        (n,) int64 times in ns, element ``i`` for frame ``i``.
+
+    Raises:
+        RecordingError: The file is missing, unreadable or invalid; every bad line is named.
+    """
+    path = Path(path)
+    lines, columns = _read_csv_columns(path, ("frame_index", "timestamp_ns"), "Timestamp sidecar")
+    problems: list[str] = []
+    indices = _parse_ints(columns["frame_index"], lines, "frame_index", problems)
+    stamps = _parse_ints(columns["timestamp_ns"], lines, "timestamp_ns", problems)
+    order = _check_index_and_times(indices, stamps, lines, problems)
+    _raise_problems(path, "Timestamp sidecar", problems, "frame_index,timestamp_ns")
+    return np.array([stamps[i] for i in order], dtype=np.int64)
+
+
+def _read_csv_columns(
+    path: Path, required: Sequence[str], what: str
+) -> tuple[list[int], dict[str, list[str]]]:
+    """The line numbers of the data rows and the required columns' fields, by header name."""
+    if not path.is_file():
+        raise RecordingError(f"{what} '{path}' does not exist.")
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = [(n, row) for n, row in enumerate(csv.reader(f), start=1) if any(c.strip() for c in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise RecordingError(f"{what} '{path}' cannot be read as UTF-8 CSV: {error}.") from error
+    header_hint = ",".join(required)
+    if not rows:
+        raise RecordingError(
+            f"{what} '{path}' is empty; it needs the header '{header_hint}' and one row per frame."
+        )
+    header = [c.strip() for c in rows[0][1]]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise RecordingError(
+            f"{what} '{path}' line {rows[0][0]}: header {header} lacks {missing}; the first line must "
+            f"name the columns, e.g. '{header_hint}'."
+        )
+    positions = [header.index(c) for c in required]
+    problems = [
+        f"line {n}: {len(row)} fields, the header has {len(header)}"
+        for n, row in rows[1:]
+        if len(row) != len(header)
+    ]
+    _raise_problems(path, what, problems, header_hint)
+    columns = {c: [row[p].strip() for _, row in rows[1:]] for c, p in zip(required, positions, strict=True)}
+    return [n for n, _ in rows[1:]], columns
+
+
+def _parse_ints(fields: list[str], lines: list[int], name: str, problems: list[str]) -> list[int]:
+    """The fields as ints; a bad one is reported and read as -1."""
+    values = []
+    for text, line in zip(fields, lines, strict=True):
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not -_INT64_MAX <= value <= _INT64_MAX:
+            problems.append(f"line {line}: {name} {text!r} is not a 64-bit integer")
+            value = -1
+        values.append(value)
+    return values
+
+
+def _check_index_and_times(
+    indices: list[int], stamps: list[int], lines: list[int], problems: list[str]
+) -> list[int]:
+    """Row numbers in frame-index order; reports indices that are not 0..n-1 and times that do not rise."""
+    if problems:
+        return []
+    n = len(indices)
+    if n == 0:
+        problems.append("no data rows")
+        return []
+    row_of: dict[int, int] = {}
+    for row, index in enumerate(indices):
+        if index in row_of:
+            problems.append(f"line {lines[row]}: frame_index {index} repeats line {lines[row_of[index]]}")
+        elif not 0 <= index < n:
+            problems.append(f"line {lines[row]}: frame_index {index} is outside 0..{n - 1} ({n} rows)")
+        row_of.setdefault(index, row)
+    absent = [i for i in range(n) if i not in row_of]
+    if absent:
+        problems.append(f"frame_index values missing: {absent[:_MAX_LISTED_PROBLEMS]}")
+    if problems:
+        return []
+    order = [row_of[i] for i in range(n)]
+    for before, row in itertools.pairwise(order):
+        if stamps[row] <= stamps[before]:
+            problems.append(
+                f"line {lines[row]}: timestamp_ns {stamps[row]} of frame {indices[row]} is not after "
+                f"{stamps[before]} of frame {indices[before]} (line {lines[before]})"
+            )
+    return order
+
+
+def _raise_problems(path: Path, what: str, problems: list[str], header_hint: str) -> None:
+    if not problems:
+        return
+    listed = "; ".join(problems[:_MAX_LISTED_PROBLEMS])
+    more = (
+        f"; and {len(problems) - _MAX_LISTED_PROBLEMS} more" if len(problems) > _MAX_LISTED_PROBLEMS else ""
+    )
+    raise RecordingError(
+        f"{what} '{path}' is invalid: {listed}{more}. Fix the file (header '{header_hint}', "
+        f"one row per frame, frame indices 0..n-1, times in ns strictly increasing)."
+    )
+
+
+def find_png_sequences(folder: Path) -> list[Path]:
+    """List the sub-folders of ``folder`` that are PNG sequences (hold or sit beside a frames table).
+
+    A sub-folder ``<d>`` counts when ``<d>/frames.csv`` or ``<d>.csv`` next to it exists.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"Recording folder '{folder}' does not exist or is not a folder.")
+    return sorted(
+        d
+        for d in folder.iterdir()
+        if d.is_dir() and ((d / FRAMES_TABLE_NAME).is_file() or d.with_name(d.name + ".csv").is_file())
+    )
+
+
+def read_png_sequence(folder: Path) -> PngSequence:
+    """Read a PNG sequence's table: ``<folder>/frames.csv``, or ``<folder>.csv`` beside the folder.
+
+    Columns ``frame_index,filename,timestamp_ns`` (extra columns ignored); ``filename`` is relative to
+    ``folder``; frame indices 0..n-1 once each; times strictly increasing with the index.
+
+    Raises:
+        RecordingError: No table, both tables, an invalid table (every bad line named), or missing files.
+    """
+    folder = Path(folder)
+    tables = [t for t in (folder / FRAMES_TABLE_NAME, folder.with_name(folder.name + ".csv")) if t.is_file()]
+    if len(tables) != 1:
+        problem = (
+            "has no frames table" if not tables else f"has two frames tables, {[str(t) for t in tables]}"
+        )
+        raise RecordingError(
+            f"PNG sequence '{folder}' {problem}. Write one '{folder / FRAMES_TABLE_NAME}' with the header "
+            f"'frame_index,filename,timestamp_ns'."
+        )
+    table = tables[0]
+    required = ("frame_index", "filename", "timestamp_ns")
+    lines, columns = _read_csv_columns(table, required, "Frames table")
+    problems: list[str] = []
+    indices = _parse_ints(columns["frame_index"], lines, "frame_index", problems)
+    stamps = _parse_ints(columns["timestamp_ns"], lines, "timestamp_ns", problems)
+    order = _check_index_and_times(indices, stamps, lines, problems)
+    files = [folder / columns["filename"][row] for row in order]
+    problems += [
+        f"line {lines[row]}: file '{path.name}' does not exist"
+        for row, path in zip(order, files, strict=True)
+        if not path.is_file()
+    ]
+    _raise_problems(table, "Frames table", problems, ",".join(required))
+    return PngSequence(folder, table, tuple(files), np.array([stamps[r] for r in order], dtype=np.int64))
+
+
+def iter_png_frames(
+    folder: Path, *, every: int = 1, box: CropBox | None = None, significant_bits: int = 16
+) -> Iterator[VideoFrame]:
+    """Yield a PNG sequence's frames in index order, as gray uint8 with robot-clock times.
+
+    Args:
+        folder: The PNG folder (see ``read_png_sequence`` for its table).
+        every: Yield frames whose index is a multiple of ``every``.
+        box: Keep only this region of each frame.
+        significant_bits: For 16-bit PNGs, the bits in use (see ``convert_to_gray8``).
+
+    Yields:
+        Frames with ``pts_ns`` = the table's ``timestamp_ns``.
+
+    Raises:
+        RecordingError: An invalid table, a file that does not decode, or frames of different sizes.
+        ConfigError: ``box`` does not fit inside the frames.
+        ValueError: ``every`` is not positive.
+    """
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    sequence = read_png_sequence(folder)
+    shape_hw: tuple[int, int] | None = None
+    for index in range(0, len(sequence.files), every):
+        path = sequence.files[index]
+        decoded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        image = np.asarray(decoded)
+        if decoded is None or image.dtype not in (np.uint8, np.uint16):
+            raise RecordingError(
+                f"Frame {index} '{path}' of PNG sequence '{folder}' is not a readable 8/16-bit image."
+            )
+        if shape_hw is None:
+            shape_hw = (image.shape[0], image.shape[1])
+            if box is not None:
+                check_crop_box(box, shape_hw, source=f"PNG sequence '{folder}'")
+        elif image.shape[:2] != shape_hw:
+            raise RecordingError(
+                f"Frame {index} '{path}' is {image.shape[1]} x {image.shape[0]}, the first frame of "
+                f"'{folder}' is {shape_hw[1]} x {shape_hw[0]}. All frames must have one size."
+            )
+        region = image[box.slices] if box is not None else image
+        gray = convert_to_gray8(region, significant_bits=significant_bits)
+        yield VideoFrame(index, int(sequence.timestamp_ns[index]), gray)
