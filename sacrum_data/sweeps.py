@@ -23,6 +23,7 @@ MIN_SPEED_MM_S = 2.0
 ALONG_COSINE = 0.9
 VERTICAL_COSINE = 0.7
 MIN_VERTICAL_MM = 5.0
+VERTICAL_BASE_COSINE = 0.8
 MERGE_GAP_S = 1.0
 MERGE_LATERAL_MM = 3.0
 PATH_STEP_MM = 2.0
@@ -131,12 +132,15 @@ def _resample(track: PoseTrack) -> tuple[FloatArray, FloatArray]:
 def _up_axis(pos: FloatArray) -> FloatArray:
     """Normal of the scanned surface (least positional variance), pointing away from the patient.
 
-    The probe spends most of its time on the skin and is lifted above it between sweeps, so the
-    heights are skewed towards the lifted side.
+    ROS base frames have z up (REP 103), so a normal close to the base z axis takes its sign. Other
+    frames (optical trackers) fall back to the skew of the heights: the probe spends most of its time
+    on the skin and is lifted above it between sweeps.
     """
     centred = pos - pos.mean(axis=0)
     _, vectors = np.linalg.eigh(centred.T @ centred)
     up = vectors[:, 0]
+    if abs(up[2]) > VERTICAL_BASE_COSINE:
+        return up if up[2] > 0 else -up
     height = pos @ up
     median = np.median(height)
     if median - height.min() > height.max() - median:

@@ -19,7 +19,7 @@ from sacrum_data.synth.anatomy import Anatomy
 from sacrum_data.synth.grabber import GrabbedFrames, GrabberClock
 from sacrum_data.synth.render import FrameTruth, ImagingParams, Renderer
 from sacrum_data.synth.robot import RobotSetup, patient_xy_mm, probe_poses_in_base
-from sacrum_data.synth.trajectory import Trajectory
+from sacrum_data.synth.trajectory import PhaseKind, Trajectory
 
 N_COLS = 15
 GOAL_FRACTION = 0.25
@@ -58,16 +58,40 @@ def write_truth(folder: Path, truth: SubjectTruth, renderer: Renderer) -> int:
     return len(goals)
 
 
+@dataclass(frozen=True)
+class _SweepArc:
+    """Arc length along one sweep's true probe path (base frame) as a function of scan-frame y."""
+
+    y_mm: npt.NDArray[np.float64]
+    """Scan-frame y, increasing from the caudal end (M,)."""
+    arc_mm: npt.NDArray[np.float64]
+    """Arc length of the path from the caudal end at those y (M,)."""
+
+
+def _sweep_arcs(truth: SubjectTruth) -> list[_SweepArc]:
+    """Segments are equal in length along each sweep's own path (as ingest cuts them), not in y."""
+    arcs = []
+    for phase in (p for p in truth.trajectory.phases if p.kind == PhaseKind.SWEEP):
+        t = np.linspace(phase.t_start_s, phase.t_start_s + phase.duration_s, 2001)
+        samples = truth.trajectory.sample(t)
+        position, _ = probe_poses_in_base(t, samples, truth.setup, truth.anatomy.skin_height_mm)
+        order = np.argsort(samples.y_mm, kind="stable")
+        y, path = samples.y_mm[order], position[order]
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        arcs.append(_SweepArc(y, arc))
+    return arcs
+
+
 def sweep_columns(
-    truth_traj: Trajectory, sweep: npt.NDArray[np.int64], y_mm: npt.NDArray[np.float64]
+    arcs: list[_SweepArc], sweep: npt.NDArray[np.int64], y_mm: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.int64]:
     """Grid column of scan-frame positions `y_mm` on sweeps `sweep` (N,); -1 off the sweeps."""
-    plan = truth_traj.plan
-    s = np.clip(sweep, 0, plan.n_sweeps - 1)
-    low = np.minimum(plan.y_start_mm, plan.y_end_mm)[s]
-    high = np.maximum(plan.y_start_mm, plan.y_end_mm)[s]
-    col = np.clip(np.floor(N_COLS * (y_mm - low) / (high - low)), 0, N_COLS - 1).astype(np.int64)
-    return np.where(sweep >= 0, col, -1)
+    col = np.full(len(sweep), -1, dtype=np.int64)
+    for row, arc in enumerate(arcs):
+        on = sweep == row
+        s = np.interp(y_mm[on], arc.y_mm, arc.arc_mm)
+        col[on] = np.clip(np.floor(N_COLS * s / arc.arc_mm[-1]), 0, N_COLS - 1).astype(np.int64)
+    return col
 
 
 def _frame_table(truth: SubjectTruth) -> pd.DataFrame:
@@ -78,7 +102,7 @@ def _frame_table(truth: SubjectTruth) -> pd.DataFrame:
         frames.acquisition_s, samples, truth.setup, truth.anatomy.skin_height_mm
     )
     px, py = patient_xy_mm(samples, truth.setup)
-    col = sweep_columns(truth.trajectory, samples.sweep, samples.y_mm)
+    col = sweep_columns(_sweep_arcs(truth), samples.sweep, samples.y_mm)
     fractions = np.array([t[:5] for t in truth.frame_truth], dtype=np.float64).reshape(-1, 5)
     table = {
         "frame_index": np.arange(len(frames.capture_s)),
@@ -114,11 +138,10 @@ def _bin_truth(truth: SubjectTruth, renderer: Renderer) -> pd.DataFrame:
     shifts = np.asarray(truth.setup.patient_shift_mm)
     rows: list[dict[str, Any]] = []
     offsets = np.linspace(-0.5, 0.5, GOAL_SAMPLES) * GOAL_SPAN + 0.5
-    for row in range(plan.n_sweeps):
-        low = min(plan.y_start_mm[row], plan.y_end_mm[row])
-        length = abs(plan.y_end_mm[row] - plan.y_start_mm[row])
+    for row, arc in enumerate(_sweep_arcs(truth)):
+        length = arc.arc_mm[-1]
         for col in range(N_COLS):
-            ys = low + (col + offsets) * length / N_COLS
+            ys = np.interp((col + offsets) * length / N_COLS, arc.arc_mm, arc.y_mm)
             x = float(plan.x_mm[row])
             found = [renderer.truth_at(x - shifts[row, 0], float(y) - shifts[row, 1], 0.0) for y in ys]
             f = np.array([t[:3] for t in found], dtype=np.float64).mean(axis=0)
@@ -127,7 +150,7 @@ def _bin_truth(truth: SubjectTruth, renderer: Renderer) -> pd.DataFrame:
                     "row": row,
                     "col": col,
                     "scan_x_mm": x,
-                    "scan_y_mm": float(low + (col + 0.5) * length / N_COLS),
+                    "scan_y_mm": float(np.interp((col + 0.5) * length / N_COLS, arc.arc_mm, arc.y_mm)),
                     "f_sacrum": f[0],
                     "f_lumbar": f[1],
                     "f_ilium": f[2],
