@@ -1,0 +1,160 @@
+"""One pass over a subject's frames: the ultrasound region cut out and resized, with times and motion."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import av
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from sacrum_data.crop import CropBox, crop_and_resize, detect_ultrasound_region
+from sacrum_data.discover import FrameSourceKind, SubjectInputs, find_image_topics
+from sacrum_data.errors import RecordingError
+from sacrum_data.sources.bags import open_recording
+from sacrum_data.sources.frames_in_bag import iter_message_frames
+from sacrum_data.sources.video import VideoFrame, iter_png_frames, iter_video_frames, probe_video
+
+logger = logging.getLogger(__name__)
+
+CROP_SAMPLES = 96
+"""Frames sampled across the recording to find the ultrasound region."""
+MOTION_SIZE_WH = (64, 64)
+"""Image motion is measured on frames shrunk to this size: cheap, and blind to codec noise."""
+DUPLICATE_FRACTION = 0.1
+"""A frame whose motion is below this fraction of the median is a repeat of the one before."""
+
+
+@dataclass(frozen=True)
+class DecodedFrames:
+    """Every frame of the source, cut and resized; arrays of shape (N, ...)."""
+
+    pts_ns: npt.NDArray[np.int64]
+    """Presentation time: the container clock for videos, the robot clock for PNG and bag frames."""
+    images: list[npt.NDArray[np.uint8]]
+    """(H, W) frames at the stored size."""
+    motion: npt.NDArray[np.float64]
+    """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first."""
+    duplicate: npt.NDArray[np.bool_]
+    """The frame repeats the previous one (a grabber or a scanner slower than it showed it twice)."""
+    crop: CropBox
+    crop_detected: bool
+    screen_hw: tuple[int, int]
+
+
+def decode_frames(
+    inputs: SubjectInputs, size_hw: tuple[int, int], progress: Callable[[int, int], None] | None = None
+) -> DecodedFrames:
+    """Find the ultrasound region (or take session.yaml's), then decode every frame once.
+
+    Raises:
+        RecordingError: the source cannot be read, holds no frames, or has no detectable region.
+    """
+    total = _expected_count(inputs)
+    box, detected, screen = _crop_box(inputs)
+    pts: list[int] = []
+    images: list[npt.NDArray[np.uint8]] = []
+    motion: list[float] = []
+    previous: npt.NDArray[np.float32] | None = None
+    for frame in _iter_frames(inputs, box=box):
+        image = crop_and_resize(frame.gray, CropBox(0, 0, box.w, box.h), size_hw)
+        small = cv2.resize(image, MOTION_SIZE_WH, interpolation=cv2.INTER_AREA).astype(np.float32)
+        motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
+        previous = small
+        pts.append(frame.pts_ns)
+        images.append(image)
+        if progress is not None and len(images) % 250 == 0:
+            progress(len(images), max(total, len(images)))
+    if not images:
+        raise RecordingError(f"'{inputs.frames}' holds no frames.")
+    if progress is not None:
+        progress(len(images), len(images))
+    moves = np.asarray(motion)
+    threshold = DUPLICATE_FRACTION * float(np.median(moves[1:])) if len(moves) > 1 else 0.0
+    duplicate = moves <= threshold
+    duplicate[0] = False
+    return DecodedFrames(np.asarray(pts, dtype=np.int64), images, moves, duplicate, box, detected, screen)
+
+
+def _crop_box(inputs: SubjectInputs) -> tuple[CropBox, bool, tuple[int, int]]:
+    """The ultrasound region: session.yaml's box, else detected from frames sampled across the source."""
+    samples = _sample_frames(inputs, CROP_SAMPLES)
+    if not samples:
+        raise RecordingError(f"'{inputs.frames}' holds no frames.")
+    screen = (samples[0].shape[0], samples[0].shape[1])
+    if inputs.session.crop is not None:
+        box = CropBox(*inputs.session.crop)
+        if not box.fits(screen):
+            raise RecordingError(
+                f"crop {box} in session.yaml of '{inputs.folder}' reaches past the "
+                f"{screen[1]} x {screen[0]} frames."
+            )
+        return box, False, screen
+    return detect_ultrasound_region(samples, source=f"'{inputs.frames}'"), True, screen
+
+
+def _sample_frames(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint8]]:
+    """About `count` gray frames spread over the source; videos by seeking to key frames (cheap)."""
+    if inputs.frame_kind == FrameSourceKind.VIDEO:
+        return _sample_video(inputs, count)
+    every = max(1, _expected_count(inputs) // count)
+    return [f.gray for f in _iter_frames(inputs, every=every)]
+
+
+def _sample_video(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint8]]:
+    """Key frames nearest `count` evenly spaced times; exact positions do not matter for the crop."""
+    path = inputs.frames
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            duration = float(container.duration or 0) / av.time_base
+            samples: list[npt.NDArray[np.uint8]] = []
+            for k in range(count):
+                if duration > 0:
+                    target = int((k + 0.5) / count * duration / float(stream.time_base or 1))
+                    container.seek(target, stream=stream, backward=True, any_frame=False)
+                frame = next(container.decode(stream), None)
+                if frame is not None:
+                    samples.append(np.asarray(frame.to_ndarray(format="gray"), dtype=np.uint8))
+                if duration <= 0:
+                    break
+    except av.error.FFmpegError as error:
+        raise RecordingError(f"'{path}' is not a readable video ({error.strerror or error}).") from None
+    if len(samples) < count // 2:
+        every = max(1, (probe_video(path).frame_count or count) // count)
+        return [f.gray for f in iter_video_frames(path, every=every)]
+    return samples
+
+
+def _iter_frames(
+    inputs: SubjectInputs, *, every: int = 1, box: CropBox | None = None
+) -> Iterator[VideoFrame]:
+    if inputs.frame_kind == FrameSourceKind.VIDEO:
+        yield from iter_video_frames(inputs.frames, every=every, box=box)
+    elif inputs.frame_kind == FrameSourceKind.PNG:
+        yield from iter_png_frames(inputs.frames, every=every, box=box)
+    else:
+        topics = find_image_topics(inputs.frames)
+        if len(topics) > 1:
+            raise RecordingError(f"'{inputs.frames}' holds several image topics ({', '.join(topics)}).")
+        with open_recording(inputs.frames) as bag:
+            messages = (msg for _, _, msg in bag.messages(topics))
+            yield from iter_message_frames(
+                messages, every=every, box=box, source=f"'{inputs.frames}' {topics[0]}"
+            )
+
+
+def _expected_count(inputs: SubjectInputs) -> int:
+    """Frames the source will yield, as far as its header says (for progress and sampling)."""
+    if inputs.frame_kind == FrameSourceKind.VIDEO:
+        info = probe_video(inputs.frames)
+        if info.frame_count:
+            return info.frame_count
+        return int((info.duration_s or 0.0) * (info.nominal_fps or 30.0))
+    if inputs.frame_kind == FrameSourceKind.PNG:
+        return sum(1 for p in inputs.frames.iterdir() if p.suffix.lower() == ".png")
+    with open_recording(inputs.frames) as bag:
+        return sum(bag.topics[t].count for t in find_image_topics(inputs.frames))
