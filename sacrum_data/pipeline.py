@@ -104,6 +104,8 @@ class SubjectReport:
     crop: list[int]
     crop_detected: bool
     pose_source: str
+    pose_start_ns: int
+    """First pose stamp: the clock offset is shown relative to it."""
     notes: tuple[str, ...] = ()
 
 
@@ -159,6 +161,7 @@ def ingest_subject(
         crop=decoded.crop.as_list(),
         crop_detected=decoded.crop_detected,
         pose_source=track.source.label,
+        pose_start_ns=int(track.timestamp_ns[0]),
         notes=tuple(track.notes) + layout.notes + sync.notes,
     )
     grid = _subject_grid(inputs, config, decoded, sync, position, quat, placement, selection, report)

@@ -27,6 +27,8 @@ VERTICAL_BASE_COSINE = 0.8
 MERGE_GAP_S = 1.0
 MERGE_LATERAL_MM = 3.0
 PATH_STEP_MM = 2.0
+MIN_NOTED_MM = 10.0
+"""Moves shorter than this (settling, breathing) are dropped without a note."""
 
 
 @dataclass(frozen=True)
@@ -215,7 +217,7 @@ def _sweep_runs(
     notes = [
         f"ignored a {lengths[i]:.0f} mm move along the scan axis at t={t_s[runs[i][0]]:.1f} s "
         "(too short for a sweep)"
-        for i in np.flatnonzero(~keep)
+        for i in np.flatnonzero(~keep & (lengths >= MIN_NOTED_MM))
     ]
     return [r for r, k in zip(runs, keep, strict=True) if k], notes
 

@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 from sacrum_data import __version__
-from sacrum_data.cli import synth
+from sacrum_data.cli import datasets, ingest, synth
 from sacrum_data.cli._common import state
 
 app = typer.Typer(
@@ -18,6 +18,10 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("synth", no_args_is_help=True)(synth.synth)
+app.command("ingest", no_args_is_help=True)(ingest.ingest)
+app.command("inspect", no_args_is_help=True)(datasets.inspect)
+app.command("info", no_args_is_help=True)(datasets.info)
+app.command("validate", no_args_is_help=True)(datasets.validate)
 
 
 def _show_version(value: bool) -> None:

@@ -1,0 +1,92 @@
+"""What a user checks before ingesting: the recordings of a subject folder, read but not ingested."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sacrum_data.decode import decode_frames
+from sacrum_data.discover import FrameSourceKind, SubjectInputs, discover_subject
+from sacrum_data.errors import SacrumDataError
+from sacrum_data.pipeline import IngestConfig, _read_track, _sweep_config, _synchronise
+from sacrum_data.records import PoseCandidate
+from sacrum_data.sources.bags import open_recording
+from sacrum_data.sources.poses import find_pose_candidates
+from sacrum_data.sources.video import probe_video
+from sacrum_data.sweeps import find_sweeps
+
+
+@dataclass(frozen=True)
+class TopicLine:
+    """One topic of the pose recording."""
+
+    topic: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class Inspection:
+    """Everything found in one subject folder; `problems` holds what ingest would stop at."""
+
+    inputs: SubjectInputs
+    topics: tuple[TopicLine, ...]
+    candidates: tuple[PoseCandidate, ...]
+    duration_s: float
+    video: str
+    n_frames: int = 0
+    sweeps: tuple[str, ...] = ()
+    sync: str = ""
+    crop: str = ""
+    problems: tuple[str, ...] = field(default=())
+
+
+def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspection:
+    """Read a subject folder as ingest would and report it; problems are collected, not raised.
+
+    Raises:
+        SacrumDataError: only when the folder's inputs cannot even be found.
+    """
+    config = config or IngestConfig()
+    inputs = discover_subject(folder)
+    with open_recording(inputs.poses) as bag:
+        topics = tuple(TopicLine(t, i.msgtype, i.count) for t, i in sorted(bag.topics.items()))
+        candidates = tuple(find_pose_candidates(bag))
+    video = _describe_frames(inputs)
+    problems: list[str] = []
+    found = Inspection(inputs, topics, candidates, 0.0, video)
+    try:
+        track = _read_track(inputs, config)
+        duration = (track.timestamp_ns[-1] - track.timestamp_ns[0]) * 1e-9
+        layout = find_sweeps(track, _sweep_config(inputs, config))
+        sweeps = tuple(
+            f"row {s.row}: {s.length_mm:.0f} mm, lateral {s.lateral_mm:.0f} mm, "
+            f"{(s.end_ns - s.start_ns) * 1e-9:.1f} s{' (reversed)' if s.reversed_ else ''}"
+            for s in layout.sweeps
+        )
+        decoded = decode_frames(inputs, config.frame_size_hw)
+        sync = _synchronise(inputs, decoded, layout, config)
+    except SacrumDataError as error:
+        problems.append(str(error))
+        return Inspection(**{**found.__dict__, "problems": tuple(problems)})
+    return Inspection(
+        inputs,
+        topics,
+        candidates,
+        duration,
+        video,
+        len(decoded.images),
+        sweeps,
+        f"{sync.method.value}: offset {sync.offset_ns * 1e-9:.3f} s, residual {sync.residual_ms:.1f} ms, "
+        f"confidence {sync.confidence:.2f}" + "".join(f"; {n}" for n in sync.notes),
+        f"{decoded.crop} ({'detected' if decoded.crop_detected else 'from session.yaml'})",
+    )
+
+
+def _describe_frames(inputs: SubjectInputs) -> str:
+    if inputs.frame_kind == FrameSourceKind.VIDEO:
+        info = probe_video(inputs.frames)
+        fps = f"{info.nominal_fps:.2f} fps" if info.nominal_fps else "rate unknown"
+        sidecar = f", timestamps {inputs.timestamps.name}" if inputs.timestamps else ", no timestamps sidecar"
+        return f"{inputs.frames.name}: {info.codec} {info.width_px}x{info.height_px}, {fps}{sidecar}"
+    return f"{inputs.frames.name}: {inputs.frame_kind.value}"

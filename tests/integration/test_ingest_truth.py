@@ -1,0 +1,114 @@
+"""Ingest of synthetic recordings, checked against their hidden truth, in every timing mode."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from sacrum_data.cli import app
+from sacrum_data.dataset import open_dataset
+
+runner = CliRunner()
+FRAME_NS = 1e9 / 30
+
+
+def _run(*args: str) -> None:
+    result = runner.invoke(app, [*args, "--quiet"])
+    assert result.exit_code == 0, result.output
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """S01 with its timestamps sidecar, S02 without (image motion), S03 with video_start_ns in session.yaml;
+    S04 from a ROS1 bag."""
+    base = tmp_path_factory.mktemp("synth")
+    _run("synth", str(base / "mcap"), "--subjects", "1", "--preset", "tiny", "--seed", "7", "--jobs", "1")
+    _run(
+        "synth",
+        str(base / "ros1"),
+        "--subjects",
+        "1",
+        "--preset",
+        "tiny",
+        "--seed",
+        "8",
+        "--jobs",
+        "1",
+        "--container",
+        "bag",
+        "--codec",
+        "mpeg4",
+    )
+    raw = base / "raw"
+    (raw / "_truth").mkdir(parents=True)
+    for sid, source in (("S01", "mcap"), ("S02", "mcap"), ("S03", "mcap"), ("S04", "ros1")):
+        shutil.copytree(base / source / "S01", raw / sid)
+        shutil.copytree(base / source / "_truth" / "S01", raw / "_truth" / sid)
+    for sid in ("S02", "S03"):
+        next((raw / sid).glob("*.timestamps.csv")).unlink()
+    start = json.loads((raw / "_truth" / "S03" / "subject.json").read_text())["clock"]["video_start_ns"]
+    (raw / "S03" / "session.yaml").write_text(f"video_start_ns: {start}\n")
+    grids = base / "grids"
+    _run("ingest", str(raw), "--out", str(grids), "--jobs", "2")
+    return raw, grids
+
+
+def _stored_vs_truth(raw: Path, grids: Path, sid: str) -> tuple[pd.DataFrame, pd.DataFrame]:
+    ds = open_dataset(grids)
+    stored = ds.frames[ds.frames.subject_id == sid]
+    truth = pd.read_parquet(raw / "_truth" / sid / "frames.parquet").set_index("frame_index")
+    return stored, truth.loc[stored.source_frame_index.to_numpy()]
+
+
+@pytest.mark.parametrize("sid", ["S01", "S02", "S03", "S04"])
+def test_stored_frames_lie_in_their_true_bins(ingested: tuple[Path, Path], sid: str) -> None:
+    raw, grids = ingested
+    stored, truth = _stored_vs_truth(raw, grids, sid)
+    assert len(stored) == 11 * 15 * 5
+    same_bin = (truth.sweep.to_numpy() == stored.row.to_numpy()) & (
+        truth.col.to_numpy() == stored.col.to_numpy()
+    )
+    assert same_bin.mean() >= 0.98
+    error_mm = np.linalg.norm(
+        stored[["x_mm", "y_mm", "z_mm"]].to_numpy() - truth[["x_mm", "y_mm", "z_mm"]].to_numpy(), axis=1
+    )
+    assert np.median(error_mm) < 3.0
+
+
+def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
+    raw, grids = ingested
+    subjects = open_dataset(grids).subjects.set_index("subject_id")
+    methods = subjects.sync_method.to_dict()
+    assert methods == {
+        "S01": "timestamps-csv",
+        "S02": "image-motion",
+        "S03": "session-video-start",
+        "S04": "timestamps-csv",
+    }
+    for sid in ("S01", "S02", "S03", "S04"):
+        clock = json.loads((raw / "_truth" / sid / "subject.json").read_text())["clock"]
+        # Recorded timestamps and a given start time are capture times; an estimate from image motion
+        # aligns what the frames show, which the scanner acquired `latency` earlier.
+        expected = clock["video_start_ns"] - (
+            clock["latency_s"] * 1e9 if methods[sid] == "image-motion" else 0
+        )
+        # Known limit: the image-motion estimate is biased by the image changing while the probe lifts
+        # and lands beside each sweep (about 3 frames on this preset); it must still land the frames in
+        # their bins (test above).
+        tolerance = 5 * FRAME_NS if methods[sid] == "image-motion" else FRAME_NS
+        assert abs(subjects.loc[sid, "sync_offset_ns"] - expected) < tolerance, sid
+
+
+def test_dataset_validates_and_reingest_skips(ingested: tuple[Path, Path]) -> None:
+    raw, grids = ingested
+    result = runner.invoke(app, ["validate", str(grids)])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["ingest", str(raw), "--out", str(grids), "--quiet"])
+    assert result.exit_code == 0
+    assert "unchanged, skipped: S01, S02, S03, S04" in result.output
