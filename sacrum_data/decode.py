@@ -7,7 +7,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import av
-import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -22,8 +21,8 @@ logger = logging.getLogger(__name__)
 
 CROP_SAMPLES = 96
 """Frames sampled across the recording to find the ultrasound region."""
-MOTION_SIZE_WH = (64, 64)
-"""Image motion is measured on frames shrunk to this size: cheap, and blind to codec noise."""
+MOTION_STRIDE = 4
+"""Image motion is measured on every 4th pixel of every 4th row: cheap, and enough for speckle."""
 DUPLICATE_FRACTION = 0.1
 """A frame whose motion is below this fraction of the median is a repeat of the one before."""
 
@@ -61,7 +60,7 @@ def decode_frames(
     previous: npt.NDArray[np.float32] | None = None
     for frame in _iter_frames(inputs, box=box):
         image = crop_and_resize(frame.gray, CropBox(0, 0, box.w, box.h), size_hw)
-        small = cv2.resize(image, MOTION_SIZE_WH, interpolation=cv2.INTER_AREA).astype(np.float32)
+        small = image[::MOTION_STRIDE, ::MOTION_STRIDE].astype(np.float32)
         motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
         previous = small
         pts.append(frame.pts_ns)
@@ -122,7 +121,9 @@ def _sample_video(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint
                 if duration <= 0:
                     break
     except av.error.FFmpegError as error:
-        raise RecordingError(f"'{path}' is not a readable video ({error.strerror or error}).") from None
+        raise RecordingError(
+            f"'{path}' is not a readable video ({error.strerror or error}); it is damaged: re-export it."
+        ) from None
     if len(samples) < count // 2:
         every = max(1, (probe_video(path).frame_count or count) // count)
         return [f.gray for f in iter_video_frames(path, every=every)]

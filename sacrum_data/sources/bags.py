@@ -101,6 +101,8 @@ class Recording:
         self.notes: list[str] = source.notes
         self._source = source
         self._stock: Typestore = get_typestore(default_store)
+        self.cache: dict[tuple[str, ...], Any] = {}
+        """Streams already decoded from this recording (finding candidates reads what is read again)."""
 
     def messages(self, topics: Collection[str]) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)`` for ``topics``, in log-time order (a cut MCAP: file order).

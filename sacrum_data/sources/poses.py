@@ -37,6 +37,8 @@ MOVING_POSITION_MM = 5.0
 MOVING_ANGLE_DEG = 5.0
 """... or its orientation turns more than this away from the first sample."""
 MAX_BACKWARD_FRACTION = 0.01
+MAX_REORDER_NS = 20_000_000
+"""Backward steps up to 20 ms are recording jitter, however many: the poses are sorted by stamp."""
 """Up to this share of stamps may go backwards (then they are sorted); more is an error."""
 CLOCK_NOTE_S = 1.0
 """Header stamps and log times further apart than this (median) are noted."""
@@ -304,6 +306,23 @@ def _value_getter(field: _PoseField) -> Any:
 
 
 def _read_streams(
+    recording: Recording, fields: dict[str, _PoseField], tf_topics: Collection[str]
+) -> tuple[dict[str, _Samples], dict[str, dict[Edge, _Samples]]]:
+    """The message topics in ``fields`` and the TF topics, each decoded once per open recording."""
+    cache = recording.cache
+    todo_fields = {t: f for t, f in fields.items() if ("pose", t, repr(f)) not in cache}
+    todo_tf = [t for t in tf_topics if ("tf", t) not in cache]
+    if todo_fields or todo_tf:
+        samples, edges = _decode_streams(recording, todo_fields, todo_tf)
+        cache.update({("pose", t, repr(todo_fields[t])): v for t, v in samples.items()})
+        cache.update({("tf", t): v for t, v in edges.items()})
+    return (
+        {t: cache[("pose", t, repr(f))] for t, f in fields.items()},
+        {t: cache[("tf", t)] for t in tf_topics},
+    )
+
+
+def _decode_streams(
     recording: Recording, fields: dict[str, _PoseField], tf_topics: Collection[str]
 ) -> tuple[dict[str, _Samples], dict[str, dict[Edge, _Samples]]]:
     """One pass over the message topics in ``fields`` and the TF topics."""
@@ -581,7 +600,10 @@ def _sort_by_stamp(samples: _Samples, where: str, label: str, notes: list[str]) 
     if not n_backward:
         return samples
     allowed = max(1, int(MAX_BACKWARD_FRACTION * len(steps)))
-    if n_backward > allowed:
+    # Messages recorded a little out of stamp order (transport jitter at high rates) are only
+    # reordered; stamps that jump far back (a clock reset, sim time restarting) are no clock.
+    small = bool(steps.min() >= -MAX_REORDER_NS)
+    if n_backward > allowed and not small:
         first = int(np.argmax(steps < 0)) + 1
         raise RecordingError(
             f"Header stamps on {where} go backwards {n_backward} times in {len(samples)} messages "

@@ -171,7 +171,10 @@ def _write_poses(stage: Path, stamp: dt.datetime, session: _Session, options: Sy
     position_mm, quat = probe_poses_in_base(t_s, samples, session.setup, session.anatomy.skin_height_mm)
     position_mm, quat = add_pose_noise(rng, position_mm, quat, options.preset)
     stamp_ns = session.epoch_ns + np.round(t_s * 1e9).astype(np.int64)
-    log_ns = stamp_ns + np.round(rng.exponential(0.8e6, t_s.size) + 2e5).astype(np.int64)
+    # The recorder receives messages a fraction of a millisecond after they were stamped, in order.
+    log_ns = np.maximum.accumulate(
+        stamp_ns + np.round(rng.exponential(0.15e6, t_s.size) + 2e5).astype(np.int64)
+    )
     calibration = StaticTransform(FLANGE_FRAME, PROBE_FRAME, (0.0, 0.0, 0.112), (0.0, 0.0, 0.0, 1.0))
     name = (
         f"rosbag2_{stamp:%Y_%m_%d-%H_%M_%S}"
