@@ -24,7 +24,7 @@ from sacrum_data.dataset import (
 )
 from sacrum_data.decode import DecodedFrames, decode_frames
 from sacrum_data.discover import FrameSourceKind, SubjectInputs, discover_subject, find_subject_folders
-from sacrum_data.errors import SyncError
+from sacrum_data.errors import SweepError, SyncError
 from sacrum_data.grid import (
     BinSelection,
     FramePlacement,
@@ -139,9 +139,11 @@ def ingest_subject(
     """
     inputs = discover_subject(folder)
     track = _read_track(inputs, config)
-    layout = find_sweeps(track, _sweep_config(inputs, config))
+    layout = _find_layout(inputs, track, config)
+    # A bad sidecar is reported before the long decode, not after it.
+    stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
     decoded = decode_frames(inputs, config.frame_size_hw, progress)
-    sync = _synchronise(inputs, decoded, layout, config)
+    sync = _synchronise(inputs, decoded, layout, config, stamps)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = _check_pose_coverage(inputs, track, sync, valid, config)
     grid_config = GridConfig(config.cols, config.frames_per_bin, config.sampling, config.allow_repeat)
@@ -177,6 +179,15 @@ def _read_track(inputs: SubjectInputs, config: IngestConfig) -> PoseTrack:
         return read_pose_track(bag, chosen)
 
 
+def _find_layout(inputs: SubjectInputs, track: PoseTrack, config: IngestConfig) -> SweepLayout:
+    """The sweeps of the track; an error names the recording and what was noted reading it (a cut file)."""
+    try:
+        return find_sweeps(track, _sweep_config(inputs, config))
+    except SweepError as error:
+        noted = f" Noted while reading it: {'; '.join(track.notes)}." if track.notes else ""
+        raise SweepError(f"'{inputs.poses}' ({track.source.label}): {error}{noted}") from None
+
+
 def _sweep_config(inputs: SubjectInputs, config: IngestConfig) -> SweepConfig:
     session = inputs.session
     return SweepConfig(
@@ -191,12 +202,16 @@ def _first(*values: bool | None) -> bool:
 
 
 def _synchronise(
-    inputs: SubjectInputs, decoded: DecodedFrames, layout: SweepLayout, config: IngestConfig
+    inputs: SubjectInputs,
+    decoded: DecodedFrames,
+    layout: SweepLayout,
+    config: IngestConfig,
+    stamps: np.ndarray | None = None,
 ) -> SyncResult:
-    """Frame times on the robot clock, by the best method the recording allows."""
+    """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's)."""
     pts = decoded.pts_ns
     if inputs.timestamps is not None:
-        stamps = read_frame_timestamps(inputs.timestamps)
+        stamps = read_frame_timestamps(inputs.timestamps) if stamps is None else stamps
         if len(stamps) != len(pts):
             raise SyncError(
                 f"'{inputs.timestamps}' has {len(stamps)} timestamps but '{inputs.frames.name}' decodes "
@@ -209,7 +224,11 @@ def _synchronise(
         return sync_from_timestamps(pts, pts, SyncMethod.TIMESTAMPS)
     if inputs.session.video_start_ns is not None:
         return sync_from_start(pts - pts[0], inputs.session.video_start_ns)
-    return sync_from_motion(pts, decoded.motion, layout, SyncConfig(accept_low_confidence=config.accept_sync))
+    motion_config = SyncConfig(accept_low_confidence=config.accept_sync)
+    try:
+        return sync_from_motion(pts, decoded.motion, layout, motion_config)
+    except SyncError as error:
+        raise SyncError(f"'{inputs.frames}': {error}") from None
 
 
 def _check_pose_coverage(
@@ -220,15 +239,15 @@ def _check_pose_coverage(
     inside = (times >= track.timestamp_ns[0]) & (times <= track.timestamp_ns[-1])
     if not inside.any():
         raise SyncError(
-            f"No frame of '{inputs.frames.name}' falls within the pose recording '{inputs.poses.name}' "
+            f"No frame of '{inputs.frames}' falls within the pose recording '{inputs.poses}' "
             f"(frames {times[0]}..{times[-1]} ns, poses {track.timestamp_ns[0]}.."
             f"{track.timestamp_ns[-1]} ns, by {sync.method.value}); check the clock source."
         )
     unposed = int((inside & ~valid).sum())
     if unposed > config.max_unposed_fraction * inside.sum():
         raise SyncError(
-            f"{unposed} of {int(inside.sum())} frames of '{inputs.frames.name}' within the pose recording "
-            f"have no pose within {config.max_pose_gap_ms:.0f} ms (gaps in '{inputs.poses.name}'); "
+            f"{unposed} of {int(inside.sum())} frames of '{inputs.frames}' within the pose recording "
+            f"have no pose within {config.max_pose_gap_ms:.0f} ms (gaps in '{inputs.poses}'); "
             "raise --max-pose-gap-ms if the poses are slow."
         )
     return int((~inside).sum()), unposed

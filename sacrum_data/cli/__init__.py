@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated
 
 import typer
@@ -40,6 +41,11 @@ def root(
 ) -> None:
     """Turn robot-tracked ultrasound recordings of the lower back into versioned grid datasets."""
     state.debug = debug
+    # What the library notes (recovered messages, sorted stamps, ...) reaches the user in each
+    # command's summary; its log lines only with --debug.
+    logging.basicConfig(
+        level=logging.DEBUG if debug else logging.ERROR, format="%(levelname)s %(name)s: %(message)s"
+    )
 
 
 def main() -> None:

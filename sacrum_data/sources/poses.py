@@ -37,9 +37,9 @@ MOVING_POSITION_MM = 5.0
 MOVING_ANGLE_DEG = 5.0
 """... or its orientation turns more than this away from the first sample."""
 MAX_BACKWARD_FRACTION = 0.01
+"""Up to this share of stamps may go backwards (then they are sorted); more is an error."""
 MAX_REORDER_NS = 20_000_000
 """Backward steps up to 20 ms are recording jitter, however many: the poses are sorted by stamp."""
-"""Up to this share of stamps may go backwards (then they are sorted); more is an error."""
 CLOCK_NOTE_S = 1.0
 """Header stamps and log times further apart than this (median) are noted."""
 _MAX_DEPTH = 6
