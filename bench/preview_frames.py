@@ -3,38 +3,50 @@
 Usage: python bench/preview_frames.py OUT.png [--seed 0] [--subjects 3] [--variability 1.0]
 
 One row per subject (variability 1.0 by default): sacrum (X = 0, +-20 at Y = -30), ilium (X = +-80,
-Y = -40), laminae (X = +-20, Y = +60), spinous processes (X = 0, Y = +70), transverse processes
-(X = +-40, Y = +70) and soft tissue (X = +-100, Y = +120); each tile is labelled with the position and
-its true sacrum fraction.
+Y = -40), laminae (X = +-20, Y = +60), spinous processes (on the subject's spine axis at Y = +70, so
+off X = 0 when the spine is offset), transverse processes (X = +-40, Y = +70), soft tissue (X = +-100,
+Y = +120) and the probe lifting off the sacrum (contact 0.35: ring-down at the aperture ends); each
+tile is labelled with the position and its true sacrum and ilium fractions and level.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
-from sacrum_data.synth.anatomy import build_anatomy, draw_subject
+from sacrum_data.synth.anatomy import SubjectParams, build_anatomy, draw_subject
 from sacrum_data.synth.render import Renderer, draw_imaging
 
 SHAPE_PX = (280, 156)
-POSITIONS_MM: tuple[tuple[str, float, float], ...] = (
-    ("sacrum", 0.0, -30.0),
-    ("sacrum", -20.0, -30.0),
-    ("sacrum", 20.0, -30.0),
-    ("ilium", -80.0, -40.0),
-    ("ilium", 80.0, -40.0),
-    ("lamina", -20.0, 60.0),
-    ("lamina", 20.0, 60.0),
-    ("spinous", 0.0, 70.0),
-    ("TP", -40.0, 70.0),
-    ("TP", 40.0, 70.0),
-    ("soft", -100.0, 120.0),
-    ("soft", 100.0, 120.0),
+SPINE_AXIS = math.nan  # X placeholder: the subject's spine axis at that Y
+# (name, X, Y, contact)
+POSITIONS_MM: tuple[tuple[str, float, float, float], ...] = (
+    ("sacrum", 0.0, -30.0, 1.0),
+    ("sacrum", -20.0, -30.0, 1.0),
+    ("sacrum", 20.0, -30.0, 1.0),
+    ("ilium", -80.0, -40.0, 1.0),
+    ("ilium", 80.0, -40.0, 1.0),
+    ("lamina", -20.0, 60.0, 1.0),
+    ("lamina", 20.0, 60.0, 1.0),
+    ("spinous", SPINE_AXIS, 70.0, 1.0),
+    ("TP", -40.0, 70.0, 1.0),
+    ("TP", 40.0, 70.0, 1.0),
+    ("soft", -100.0, 120.0, 1.0),
+    ("soft", 100.0, 120.0, 1.0),
+    ("lifted", 0.0, -30.0, 0.35),
 )
+
+
+def spine_axis_x_mm(params: SubjectParams, y_mm: float) -> float:
+    """X of the subject's spine axis at `y_mm` (offset, angle and scoliosis, as build_anatomy draws it)."""
+    wave = 2.0 * math.pi * y_mm / params.scoliosis_wavelength_mm + params.scoliosis_phase_rad
+    tilt = math.tan(math.radians(params.spine_angle_deg)) * y_mm
+    return params.spine_offset_mm + tilt + params.scoliosis_mm * math.sin(wave)
 
 
 def render_subject_row(seed: int, subject: int, variability: float) -> npt.NDArray[np.uint8]:
@@ -44,8 +56,9 @@ def render_subject_row(seed: int, subject: int, variability: float) -> npt.NDArr
     imaging = draw_imaging(rng, variability=variability)
     renderer = Renderer(build_anatomy(params), imaging, seed=seed * 1000 + subject, shape_px=SHAPE_PX)
     tiles = []
-    for name, x_mm, y_mm in POSITIONS_MM:
-        image, truth = renderer.render(x_mm, y_mm, 0.0)
+    for name, x_nominal, y_mm, contact in POSITIONS_MM:
+        x_mm = spine_axis_x_mm(params, y_mm) if math.isnan(x_nominal) else x_nominal
+        image, truth = renderer.render(x_mm, y_mm, 0.0, contact=contact)
         tile = np.zeros((SHAPE_PX[0] + 28, SHAPE_PX[1] + 4), np.uint8)
         tile[28:, 2:-2] = image
         label = f"{name} {x_mm:+.0f},{y_mm:+.0f}"

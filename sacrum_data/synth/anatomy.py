@@ -28,6 +28,9 @@ LEVEL_SACRUM = 0
 _LEVEL_NAMES = {LEVEL_SACRUM: "S", 1: "L1", 2: "L2", 3: "L3", 4: "L4", 5: "L5"}
 # Lamina depth relative to L3 at 40 deg lordosis: Kawchuk's MRI spinous-process depths, L1..L5, S1.
 _LORDOSIS_PROFILE_MM = (-4.6, -4.4, 0.0, 6.0, 9.3, 11.0)
+# Free bone ends curve down over this radius; a jump of more than _STEP_MM between texels is an end.
+_EDGE_RADIUS_MM = 3.5
+_STEP_MM = 3.0
 
 
 class BoneKind(IntEnum):
@@ -387,7 +390,7 @@ def build_anatomy(params: SubjectParams) -> Anatomy:
     bones = _make_bones(params, grid)
     bone_depth = soft.dermis_mm + soft.fat_mm + bones.depth_below_fascia_mm
     bone_depth += _smooth_noise(rng, bone_depth.shape, 4, params.roughness_mm)
-    bone_depth = _smooth_bone(bone_depth)
+    bone_depth = _smooth_bone(bone_depth, TEXEL_MM)
     deep = soft.dermis_mm + soft.fat_mm + bones.deep_below_fascia_mm
     cos_inc = _incidence_cosine(bone_depth, TEXEL_MM)
     refl = bones.reflectivity * np.exp(_smooth_noise(rng, bone_depth.shape, 5, 0.3))
@@ -425,12 +428,24 @@ def build_anatomy(params: SubjectParams) -> Anatomy:
     )
 
 
-def _smooth_bone(depth: F32) -> F32:
-    """Round the bone surfaces over ~0.5 mm; edges next to "no bone" curve away (downwards)."""
-    none = ~np.isfinite(depth)
-    filled = np.where(none, np.float32(200.0), depth).astype(np.float32)
-    out = cv2.GaussianBlur(filled, (5, 5), 1.0)
-    out[none] = np.inf
+def _smooth_bone(depth: F32, texel_mm: float) -> F32:
+    """Round the bone surfaces over ~0.5 mm and bend every free bone end down (a bull-nose edge).
+
+    A bone plate does not end in a vertical cliff: its edge curves away from the beam over a couple of
+    mm, so its echo dims (steep incidence) and its shadow wall follows the curve. Free ends are texels
+    next to "no bone" or on the shallow side of a step of more than _STEP_MM to a neighbour.
+    """
+    bone = np.isfinite(depth)
+    filled = np.where(bone, depth, np.float32(0.0)).astype(np.float32)
+    weight = cv2.GaussianBlur(bone.astype(np.float32), (5, 5), 1.0)
+    smooth = cv2.GaussianBlur(filled, (5, 5), 1.0) / np.maximum(weight, np.float32(1e-3))
+    out = np.where(bone, smooth, np.float32(0.0)).astype(np.float32)
+    deep = cv2.dilate(np.where(bone, depth, np.float32(1e4)).astype(np.float32), np.ones((3, 3), np.uint8))
+    free = (~bone) | (deep > out + _STEP_MM)
+    dist_mm = cv2.distanceTransform((~free).astype(np.uint8), cv2.DIST_L2, 5) * texel_mm
+    s = np.clip(dist_mm - 0.5 * texel_mm, 0.0, _EDGE_RADIUS_MM) / _EDGE_RADIUS_MM
+    out += np.float32(_EDGE_RADIUS_MM) * (1.0 - np.sqrt(1.0 - (1.0 - s) ** 2)).astype(np.float32)
+    out[~bone] = np.inf
     return out.astype(np.float32)
 
 
@@ -605,12 +620,16 @@ def _lumbar_level(
         lam = np.where(adx < 26.0, plate, inf)
     else:
         # Thick shallow caudal edge, sloping and steepening cranially: the saw-tooth / horse head.
-        tooth = cover + slope * (np.clip((t - w) / (1.0 - w), 0.0, 1.0) ** 1.4 - 0.5) + 0.1 * adx
+        tooth = cover + slope * (np.clip((t - w) / (1.0 - w), 0.0, 1.0) ** 1.15 - 0.5) + 0.1 * adx
         lam = np.where((adx < 18.0) & (t >= w), tooth, inf)
-        hump = cover + 1.0 - 4.0 * np.sin(np.pi * t) + 0.12 * (adx - 14.0)
-        hump = hump + 5.0 * (t < 0.08) + 6.0 * _smoothstep((adx - 24.0) / 3.0)
+        # One rounded hump per level, a V-shaped notch (the facet joint) where two levels meet.
+        edge = np.minimum(t, 1.0 - t)
+        hump = cover + 1.0 - 5.5 * np.maximum(np.sin(np.pi * t), 0.0) + 0.12 * (adx - 14.0)
+        hump = hump + 5.0 * np.exp(-((edge / 0.05) ** 2)) + 6.0 * _smoothstep((adx - 24.0) / 3.0)
         lam = np.minimum(lam, np.where((adx >= 14.0) & (adx < 27.0), hump, inf))
-    cap = cover - params.spinous_height_mm + 9.0 * ((t - 0.6) / 0.32) ** 2 + 0.45 * dx * dx
+    # A convex cap: round along the spine (vertical at its ends), parabolic across it.
+    along = np.clip(np.abs(t - 0.6) / 0.32, 0.0, 1.0)
+    cap = cover - params.spinous_height_mm + 10.0 * (1.0 - np.sqrt(1.0 - along**2)) + 0.45 * dx * dx
     lam = np.minimum(lam, np.where((adx < 5.0) & (t > 0.28) & (t < 0.92), cap, inf))
     tp_len = (16.0, 20.0, 22.0, 20.0, 15.0)[lv - 1] + (6.0 if sacralised else 0.0)
     tp_half = (8.0 if lv == 5 else 6.0) * (1.5 if sacralised else 1.0)

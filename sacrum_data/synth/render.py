@@ -32,6 +32,7 @@ U8 = npt.NDArray[np.uint8]
 _LN10_20 = math.log(10.0) / 20.0
 _VISIBLE_MARGIN_MM = 3.0
 _VISIBLE_COS = 0.3
+_DIFFUSE_BONE = 0.08  # share of the bone echo scattered diffusely (cos^1.5) rather than specularly
 
 
 @dataclass(frozen=True)
@@ -112,20 +113,20 @@ def draw_imaging(rng: np.random.Generator, *, variability: float) -> ImagingPara
         gain_db=float(v * 3.0 * rng.standard_normal()),
         dynamic_range_db=uni(50.0, 65.0, 40.0, 75.0),
         display_gamma=uni(0.85, 1.15, 0.7, 1.3),
-        muscle_grey=uni(0.22, 0.32, 0.15, 0.4),
+        muscle_grey=uni(0.17, 0.27, 0.12, 0.35),
         centre_frequency_mhz=freq,
         attenuation_db_cm_mhz=uni(0.5, 0.7, 0.35, 0.9),
         fat_attenuation_db_cm_mhz=uni(0.6, 0.9, 0.45, 1.1),
-        tgc_mismatch_db_cm_mhz=uni(-0.13, 0.05),
+        tgc_mismatch_db_cm_mhz=uni(-0.16, -0.02),
         noise_floor_db=uni(-60.0, -45.0, -70.0, -38.0),
         psf_lateral_mm=uni(0.35, 0.6, 0.25, 0.75) * 5.25 / freq,
         psf_axial_mm=uni(0.2, 0.3, 0.15, 0.4) * 5.25 / freq,
         focus_depth_mm=uni(25.0, 50.0, 15.0, 60.0),
         focus_gain_db=uni(0.0, 3.0, 0.0, 5.0),
-        fat_echo_db=uni(-12.0, -6.0, -16.0, -3.0),
+        fat_echo_db=uni(-11.0, -5.0, -15.0, -2.0),
         dermis_echo_db=uni(6.0, 10.0, 3.0, 13.0),
-        bone_echo_db=uni(32.0, 40.0, 26.0, 46.0),
-        specular_power=uni(2.0, 6.0, 1.0, 8.0),
+        bone_echo_db=uni(38.0, 46.0, 32.0, 52.0),
+        specular_power=uni(5.0, 14.0, 3.0, 18.0),
         reverberation_gain=uni(0.05, 0.3, 0.0, 0.45),
         clutter_gain=uni(0.05, 0.35, 0.0, 0.5),
         coupling_quality=float(np.clip(1.0 - v * rng.uniform(0.0, 0.3), 0.4, 1.0)),
@@ -155,12 +156,13 @@ class _Profiles(NamedTuple):
     """Depth profiles, each (rows, 1) float32 over the image rows."""
 
     gain: F32  # TGC minus muscle attenuation (linear amplitude), with the blur normalisation
-    fat_loss: F32  # extra fat attenuation exp(k * d), applied down to the fat bottom
-    noise: F32  # electronic noise after TGC
+    fat_gain: F32  # gain times the extra fat attenuation exp(k * d), applied down to the fat bottom
+    noise_power: F32  # power of the electronic noise after TGC
     skin: F32  # coherent skin-entry line
     clutter: F32  # near-field haze profile
     ring: F32  # ring-down lines of an uncoupled scanline
     haze: F32  # depth profile of the unshadowed clutter haze
+    leak: F32  # echo that reaches into acoustic shadows (multipath, side lobes), growing with depth
 
 
 class Renderer:
@@ -223,7 +225,9 @@ class Renderer:
         self._prof = _make_profiles(imaging, self._depth, self._sigma_px)
         widen = ((self._depth[:, 0] - imaging.focus_depth_mm) / 18.0) ** 2
         self._widen = np.clip(widen / 2.0, 0.0, 1.0).astype(np.float32)[:, None]
-        self._near = _nearest_stack(anatomy, rng, imaging.coupling_quality)
+        # The dry-gel patches draw from their own stream, so texture changes do not move them.
+        gel_rng = np.random.default_rng([seed, p.anatomy_seed, 0x6E1])
+        self._near = _nearest_stack(anatomy, gel_rng, imaging.coupling_quality)
         self._lut = np.clip(255.0 * (np.arange(256) / 255.0) ** imaging.display_gamma + 0.5, 0, 255)
         self._lut = self._lut.astype(np.uint8)
         self._pad = 2 * (math.ceil(6.0 / self._dz) + 1)  # spare rows around the line buffers
@@ -310,29 +314,45 @@ class Renderer:
         self, smp: MapSample, coupling: F32, first_col: int, elev_mm: float, frame_key: int
     ) -> tuple[F32, F32]:
         """Blurred complex echo field (real, imaginary), each (rows, columns), before compression."""
-        d = self._depth
+        prof = self._prof
         fat_bottom = (smp.dermis_mm + smp.fat_mm)[None, :]
         amp = self._tissue(smp, fat_bottom, first_col, elev_mm)
         shadow, coh, ghost = self._reflectors(smp, fat_bottom, first_col, elev_mm)
-        fat_gain = np.where(d < fat_bottom, self._prof.fat_loss, np.exp(self._fat_k * fat_bottom))
-        gain = (self._prof.gain * fat_gain * coupling[None, :]).astype(np.float32)
+        # The extra fat loss grows down to the fat bottom and stays constant below: a max (or min) of
+        # the two gain profiles, since exp(k d) is monotonic.
+        below_fat = prof.gain * np.exp(np.float32(self._fat_k) * fat_bottom)
+        gain = (np.maximum if self._fat_k <= 0.0 else np.minimum)(prof.fat_gain, below_fat)
+        gain *= coupling[None, :]
         # Clutter from aberration and multiple scattering in fat is not shadowed: obese = less contrast.
-        haze = (0.03 * self.imaging.clutter_gain * smp.fat_mm)[None, :] * self._prof.haze
-        amp = (amp * shadow + haze) * gain
-        coh = (coh * shadow + ghost) * gain
-        if float(coupling.min()) < 1.0:
-            coh += self._prof.ring * (1.0 - coupling)[None, :]
+        haze = (0.02 * self.imaging.clutter_gain * smp.fat_mm)[None, :] * prof.haze
+        amp *= shadow
+        amp += haze
+        amp *= gain
+        coh *= shadow
+        coh += ghost
+        coh *= gain
         w_re, w_im = self._speckle.field(first_col, self.shape_px[1], elev_mm)
         f_re, f_im = self._fresh.frame(frame_key)
-        n_re, n_im = self._fresh.frame(frame_key, salt=1)
         eps = self.imaging.fresh_noise_fraction
-        keep = math.sqrt(1.0 - eps * eps)
+        # Fresh speckle (eps * amp) and electronic noise are independent circular Gaussians: one draw
+        # with their summed power stands for both.
+        fresh = amp * np.float32(eps)
+        fresh *= fresh
+        fresh += prof.noise_power
+        np.sqrt(fresh, out=fresh)
         # Rough bone: the specular echo is partly coherent, partly anchored speckle.
-        re = amp * (keep * w_re + eps * f_re) + coh * (1.0 + 0.7 * w_re) + self._prof.noise * n_re
-        im = amp * (keep * w_im + eps * f_im) + coh * (0.7 * w_im) + self._prof.noise * n_im
+        amp *= np.float32(math.sqrt(1.0 - eps * eps))
+        re = (amp + np.float32(0.7) * coh) * w_re
+        re += coh
+        re += fresh * f_re
+        im = (amp + np.float32(0.7) * coh) * w_im
+        im += fresh * f_im
+        if float(coupling.min()) < 1.0:
+            # Ring-down of the uncoupled lens: coherent, evenly spaced bands with no tissue speckle.
+            re += prof.ring * (1.0 - coupling)[None, :]
         sx, sy = self._sigma_px
-        re = np.asarray(cv2.GaussianBlur(re.astype(np.float32), (0, 0), sigmaX=sx, sigmaY=sy), np.float32)
-        im = np.asarray(cv2.GaussianBlur(im.astype(np.float32), (0, 0), sigmaX=sx, sigmaY=sy), np.float32)
+        re = np.asarray(cv2.GaussianBlur(re, (0, 0), sigmaX=sx, sigmaY=sy), np.float32)
+        im = np.asarray(cv2.GaussianBlur(im, (0, 0), sigmaX=sx, sigmaY=sy), np.float32)
         return self._widen_beam(re), self._widen_beam(im)
 
     def _widen_beam(self, part: F32) -> F32:
@@ -360,7 +380,7 @@ class Renderer:
         fat = tex.columns(tex.fat, first_col, n, elev_mm, salt=91)
         amp = np.where(d < fat_bottom, fat, mus)
         dermis_amp = np.float32(math.exp(self.imaging.dermis_echo_db * _LN10_20))
-        amp = np.where(d < smp.dermis_mm[None, :], dermis_amp, amp).astype(np.float32)
+        amp = np.where(d < smp.dermis_mm[None, :], dermis_amp, amp)
         haze = self.imaging.clutter_gain * smp.fat_mm / 20.0
         top = self._prof.clutter.shape[0]
         amp[:top] += self._prof.clutter * haze[None, :].astype(np.float32)
@@ -374,15 +394,21 @@ class Renderer:
         rows, cols = self.shape_px
         pad = self._pad
         lines = np.zeros((rows + 2 * pad, cols), np.float32)
-        ghosts = np.zeros_like(lines)
+        # The bone echo and its ghost are not shadowed: they lie at or under the top of the shadow.
+        unshadowed = np.zeros_like(lines)
         bone = smp.bone_depth_mm
         bone_amp = math.exp(im.bone_echo_db * _LN10_20)
         aberration = np.exp(-0.45 * _LN10_20 * smp.fat_mm)  # phase aberration in fat: ~0.45 dB/mm
-        spec = bone_amp * smp.reflectivity * smp.cos_incidence**im.specular_power * aberration
+        cos = smp.cos_incidence
+        # Specular echoes fall off steeply with the tilt of the surface; the rough cortex also scatters
+        # diffusely, so steep flanks and rounded ends stay faintly visible.
+        angular = (1.0 - _DIFFUSE_BONE) * cos**im.specular_power + _DIFFUSE_BONE * cos**1.5
+        spec = bone_amp * smp.reflectivity * angular * aberration
         dz = self._dz
-        self._splat(lines, pad, bone / dz, spec, 0.2 / dz, 0.35 / dz)
         mod = self._textures.columns(self._textures.lines, first_col, cols, elev_mm, salt=5)
-        self._splat(lines, pad, fat_bottom[0] / dz, 2.5 * mod[0], 0.35 / dz, 0.3 / dz)
+        # Thin cortical echo, patchy along the surface: sharp top, short fade into the shadow.
+        self._splat(unshadowed, pad, bone / dz, spec * mod[2], 0.1 / dz, 0.15 / dz, (0.8 / dz, 0.03))
+        self._splat(lines, pad, fat_bottom[0] / dz, 1.8 * mod[0], 0.25 / dz, 0.2 / dz)
         self._splat(lines, pad, smp.septum_mm / dz, 1.2 * mod[1], 0.3 / dz, 0.0)
         # The membranous superficial fascia splits thick fat into two layers.
         membrane = np.clip((smp.fat_mm - 8.0) / 8.0, 0.0, 1.0) * mod[1]
@@ -393,24 +419,35 @@ class Renderer:
         self._splat(lines, pad, post / dz, 0.6 * deep_amp, 0.4 / dz, 0.3 / dz)
         self._splat(lines, pad, ant / dz, deep_amp, 0.35 / dz, 0.5 / dz)
         ghost_amp = 0.06 * im.reverberation_gain * spec * (2.0 * bone < self.depth_mm)
-        self._splat(ghosts, pad, 2.0 * bone / dz, ghost_amp, 0.7 / dz, 1.2 / dz)
-        stop = np.minimum(bone, ant) + 1.2
-        mask = (self._depth < stop[None, :]).astype(np.float32)
-        sx = 1.5 * self._sigma_px[0]
-        shadow = cv2.GaussianBlur(mask, (0, 0), sigmaX=sx, sigmaY=0.6 / dz)
-        shadow = shadow * np.float32(0.997) + np.float32(0.003)
+        self._splat(unshadowed, pad, 2.0 * bone / dz, ghost_amp, 0.7 / dz, 1.2 / dz)
+        stop = np.minimum(bone, ant) + 0.2
+        # Beam width softens the shadow walls; multipath and side lobes leak a little echo into it
+        # (the leak depends on depth only, so it commutes with the lateral blur).
+        leak = self._prof.leak
+        mask = np.where(self._depth < stop[None, :], np.float32(1.0) - leak, np.float32(0.0))
+        sx = max(1.5 * self._sigma_px[0], 1.0 / self._du)
+        blurred = cv2.GaussianBlur(mask, (round(sx * 6.0) | 1, 1), sigmaX=sx, sigmaY=0.0)
+        shadow = np.asarray(blurred + leak, dtype=np.float32)
         coh = lines[pad : pad + rows] + self._prof.skin
-        return shadow, coh, ghosts[pad : pad + rows]
+        return shadow, coh, unshadowed[pad : pad + rows]
 
     def _splat(
-        self, out: F32, pad: int, depth_px: npt.ArrayLike, amp: npt.ArrayLike, sigma_px: float, tail_px: float
+        self,
+        out: F32,
+        pad: int,
+        depth_px: npt.ArrayLike,
+        amp: npt.ArrayLike,
+        sigma_px: float,
+        tail_px: float,
+        long_tail: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         """Add one thin line per column: Gaussian rise, optional exponential tail below its depth.
 
+        `long_tail` is (decay in px, relative amplitude) of a second, weaker exponential tail.
         `out` has `pad` spare rows above and below the image; lines reach at most pad // 2 rows.
         """
         rows, half = out.shape[0] - 2 * pad, pad // 2
-        offsets = self._kernel_offsets(sigma_px, tail_px, half)
+        offsets = self._kernel_offsets(sigma_px, max(tail_px, 0.75 * long_tail[0]), half)
         dpx = np.asarray(depth_px, dtype=np.float32)
         ok = np.isfinite(dpx) & (dpx > -half) & (dpx < rows + half - 1)
         dpx = np.where(ok, dpx, np.float32(-half))
@@ -418,7 +455,10 @@ class Renderer:
         x = idx - dpx[None, :]
         w = np.exp(-((x * np.float32(1.0 / sigma_px)) ** 2))
         if tail_px > 0.0:
-            w = np.where(x > 0.0, np.exp(x * np.float32(-1.0 / tail_px)), w)
+            tail = np.exp(x * np.float32(-1.0 / tail_px))
+            if long_tail[0] > 0.0:
+                tail += np.float32(long_tail[1]) * np.exp(x * np.float32(-1.0 / long_tail[0]))
+            w = np.where(x > 0.0, tail, w)
         out[idx + pad, self._col_index] += w * np.where(ok, amp, np.float32(0.0)).astype(np.float32)
 
     def _kernel_offsets(self, sigma_px: float, tail_px: float, half: int) -> npt.NDArray[np.intp]:
@@ -511,19 +551,20 @@ def _make_profiles(im: ImagingParams, depth: F32, sigma_px: tuple[float, float])
     clutter = np.exp(-d / 8.0)
     clutter = clutter[: int(np.count_nonzero(clutter > 0.01))]
     ring = np.zeros_like(d)
-    for k in range(int(25.0 / im.ring_spacing_mm) + 1):
+    for k in range(int(32.0 / im.ring_spacing_mm) + 1):
         dk = k * im.ring_spacing_mm
-        ring += 25.0 * math.exp(-dk / 6.0) * np.exp(-(((d - dk) / 0.3) ** 2))
+        ring += 60.0 * math.exp(-dk / 6.5) * np.exp(-(((d - dk) / 0.28) ** 2))
     f32 = np.float32
     gain = np.exp(net_db * _LN10_20) * norm
     return _Profiles(
         gain.astype(f32),
-        fat_loss.astype(f32),
-        noise.astype(f32),
+        (gain * fat_loss).astype(f32),
+        (noise * noise).astype(f32),
         skin.astype(f32),
         clutter.astype(f32),
         ring.astype(f32),
-        np.exp(-d / 40.0).astype(f32),
+        (0.4 + 1.2 * (d / 70.0) ** 1.5).astype(f32),
+        ((0.012 + 0.06 * im.reverberation_gain) * (0.5 + 2.5 * (d / 70.0) ** 3)).astype(f32),
     )
 
 

@@ -185,7 +185,7 @@ class TissueTextures:
             rng, (rows, n_cols), (dz_mm, du_mm), fibre_angle_deg, muscle_echo_db, fat_echo_db
         )
         self.lines = _draw_line_modulation(rng, n_cols)
-        """(2, n_cols) amplitude modulation of the fascia and septum lines."""
+        """(3, n_cols) amplitude modulation of the fascia, septum and bone lines."""
 
     def columns(self, tile: F32, first_col: int, n_cols: int, elevation_mm: float, *, salt: int) -> F32:
         """Lattice columns [first_col, first_col + n_cols) of `tile` as seen at `elevation_mm`.
@@ -266,35 +266,43 @@ def _draw_tiles(
     muscle_echo_db: float,
     fat_echo_db: float,
 ) -> tuple[F32, F32]:
-    """Echogenicity amplitude tiles (rows, columns): fat with septa, muscle with striation."""
+    """Echogenicity amplitude tiles (rows, columns): fat with septa, muscle with striation.
+
+    Muscle is a hypoechoic background crossed by thin bright perimysium streaks (oblique at the fibre
+    angle, 1-3 mm apart) and a few longer, brighter septa; fat is darker still, in lobules, with thin
+    bright septa roughly parallel to the skin and a few oblique ones joining them.
+    """
     area_mm2 = shape[0] * scale[0] * shape[1] * scale[1]
-    stripes = _draw_stripes(
+    streaks = _draw_stripes(
         rng,
         shape,
         scale,
-        count=int(area_mm2 / 16.0),
+        count=int(area_mm2 / 30.0),
         angle_deg=fibre_angle_deg,
-        angle_sd_deg=2.5,
-        length_mm=(5.0, 40.0),
+        angle_sd_deg=2.0,
+        length_mm=(6.0, 30.0),
     )
     septa_long = _draw_stripes(
         rng,
         shape,
         scale,
-        count=int(area_mm2 / 500.0),
+        count=int(area_mm2 / 700.0),
         angle_deg=fibre_angle_deg,
-        angle_sd_deg=4.0,
+        angle_sd_deg=3.0,
         length_mm=(25.0, 80.0),
     )
     bundles = _coarse_noise(rng, shape, 24)
-    muscle = (0.5 + 4.5 * stripes + 2.5 * septa_long) * np.exp(0.3 * bundles)
+    muscle = (1.0 + 9.0 * streaks**1.5 + 7.0 * septa_long) * np.exp(0.25 * bundles)
     # Echo levels refer to the typical (geometric-mean) texel, not to the bright stripes.
     muscle *= math.exp(muscle_echo_db * _LN10_20) / _geometric_mean(muscle)
     septa = _draw_stripes(
-        rng, shape, scale, count=int(area_mm2 / 30.0), angle_deg=0.0, angle_sd_deg=4.0, length_mm=(4.0, 25.0)
+        rng, shape, scale, count=int(area_mm2 / 40.0), angle_deg=0.0, angle_sd_deg=5.0, length_mm=(5.0, 30.0)
+    )
+    links = _draw_stripes(
+        rng, shape, scale, count=int(area_mm2 / 250.0), angle_deg=0.0, angle_sd_deg=35.0, length_mm=(2.0, 6.0)
     )
     lobules = _coarse_noise(rng, shape, 12)
-    fat = np.exp(0.5 * lobules) + 5.0 * septa
+    fat = np.exp(0.4 * lobules) + 9.0 * septa**1.5 + 5.0 * links
     fat *= math.exp(fat_echo_db * _LN10_20) / _geometric_mean(fat)
     return fat.astype(np.float32), muscle.astype(np.float32)
 
@@ -304,11 +312,17 @@ def _geometric_mean(values: F32) -> float:
 
 
 def _draw_line_modulation(rng: np.random.Generator, n_cols: int) -> F32:
-    """(2, n_cols) amplitude modulation of the fascia and septum lines: bright, broken stretches."""
+    """(3, n_cols) amplitude modulation of the fascia, septum and bone lines.
+
+    Soft-tissue lines come in bright, broken stretches; the cortical echo is continuous but patchy
+    (about +-4 dB over 1-5 mm: micro-roughness and the varying local angle of the surface).
+    """
     shape = (2, n_cols)
     bright = np.exp(0.45 * _coarse_noise(rng, shape, 10))
     breaks = np.clip(1.6 + 1.5 * _coarse_noise(rng, shape, 40), 0.0, 1.0)
-    return np.asarray(bright * breaks, dtype=np.float32)
+    fine, coarse = _coarse_noise(rng, (1, n_cols), 6), _coarse_noise(rng, (1, n_cols), 20)
+    bone = np.exp(0.4 * fine + 0.25 * coarse)
+    return np.asarray(np.concatenate([bright * breaks, bone]), dtype=np.float32)
 
 
 def _coarse_noise(rng: np.random.Generator, shape: tuple[int, int], cell: int) -> F32:

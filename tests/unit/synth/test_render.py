@@ -199,3 +199,28 @@ def test_high_bmi_lowers_the_bone_contrast(typical: tuple[Anatomy, ImagingParams
         return float(np.median(at_bone) - np.nanmedian(muscle))
 
     assert bone_minus_muscle_db(obese) < bone_minus_muscle_db(anatomy) - 5.0
+
+
+def test_muscle_is_hypoechoic_and_darkens_with_depth(renderer: Renderer) -> None:
+    image, truth = renderer.render(110.0, 120.0, 0.0)  # lateral soft tissue, no bone
+    assert truth.f_bone == 0.0
+    depth = renderer.row_depths_mm
+    upper = float(image[(depth > 15.0) & (depth < 30.0)].mean())
+    lower = float(image[(depth > 55.0) & (depth < 70.0)].mean())
+    assert 0.1 * 255 < upper < 0.4 * 255  # dark grey, with bright streaks
+    assert lower < upper - 5.0  # attenuation is not fully compensated
+
+
+def test_ring_down_bands_are_even_and_speckle_free(renderer: Renderer) -> None:
+    image, _ = renderer.render(0.0, -30.0, 0.0, contact=0.0)
+    depth = renderer.row_depths_mm
+    near = (depth > 1.0) & (depth < 15.0)
+    profile = image[near].astype(np.float32).mean(axis=1)
+    bands = profile > 0.5 * profile.max()
+    assert 0.1 < float(bands.mean()) < 0.6  # bright bands with dark gaps between them
+    band_rows = image[near][bands].astype(np.float32)
+    assert float((band_rows.std(axis=1) / band_rows.mean(axis=1)).mean()) < 0.1  # no speckle along a band
+    starts = np.nonzero(np.diff(bands.astype(np.int8)) == 1)[0]
+    gaps = np.diff(starts)
+    assert gaps.size >= 2
+    assert int(gaps.max()) - int(gaps.min()) <= 2  # evenly spaced
