@@ -107,13 +107,63 @@ def sync_from_motion(
         )
     local = _local_offsets(image, robot, lag, layout, robot_t0, pts_ns[0])
     times_s, offsets_s = local if local[0].size else (np.array([0.0]), np.array([offset_s]))
-    frame_offset_s = np.interp(pts_ns * 1e-9, times_s, offsets_s)
+    coarse = np.round(pts_ns + np.interp(pts_ns * 1e-9, times_s, offsets_s) * 1e9).astype(np.int64)
+    centres, corrections = edge_corrections(coarse, motion, layout)
+    if len(centres) >= 3:
+        # Sweep starts and stops pin the clock to about a frame; the box correlation above only finds
+        # the neighbourhood, biased by the image changing while the probe lands and lifts.
+        frame_time = coarse - np.round(np.interp(coarse, centres, corrections)).astype(np.int64)
+        times_s = centres * 1e-9
+        offsets_s = np.interp(centres, coarse, frame_time - pts_ns) * 1e-9
+        notes.append(f"refined at the starts and stops of {len(centres)} sweeps")
+    else:
+        frame_time = coarse
     residual = _line_residual_ms(times_s, offsets_s)
     notes.append(f"per-sweep offsets span {np.ptp(offsets_s) * 1e3:.0f} ms (drops or drift)")
-    frame_time = np.round(pts_ns + frame_offset_s * 1e9).astype(np.int64)
-    return SyncResult(
-        SyncMethod.IMAGE_MOTION, frame_time, round(offset_s * 1e9), residual, confidence, tuple(notes)
-    )
+    offset_ns = int(frame_time[0] - pts_ns[0])
+    return SyncResult(SyncMethod.IMAGE_MOTION, frame_time, offset_ns, residual, confidence, tuple(notes))
+
+
+def edge_corrections(
+    frame_time_ns: IntArray, motion: FloatArray, layout: SweepLayout, *, search_s: float = 0.4
+) -> tuple[FloatArray, FloatArray]:
+    """How late the frames' times are, per sweep, judged where each sweep starts and stops moving.
+
+    The image starts changing when the probe starts moving and stops when it stops. Thresholds differ
+    between the two signals, but their effect at a start and at a stop is opposite, so the mean of the
+    two lags is the clock error. A frame's motion is its change since the frame before, so its onset
+    lies half a frame earlier, and the first still frame's stop a frame and a half earlier.
+
+    Returns:
+        Robot-clock times of the sweeps' centres (K,) and the lag of the frame times there (K,), ns.
+    """
+    smooth = median_filter(motion.astype(np.float64), size=5, mode="nearest")
+    low, high = np.percentile(smooth, [10, 90])
+    moving = smooth > low + 0.5 * (high - low)
+    steady = moving & np.roll(moving, -1) & np.roll(moving, -2)
+    still = ~moving & ~np.roll(moving, -1) & ~np.roll(moving, -2)
+    period = float(np.median(np.diff(frame_time_ns)))
+    reach = int(search_s * 1e9)
+    centres, lags = [], []
+    for sweep in layout.sweeps:
+        start = _first_in(frame_time_ns, steady, sweep.start_ns, reach)
+        stop = _first_in(frame_time_ns, still, sweep.end_ns, reach)
+        if start is None or stop is None:
+            continue
+        lag_start = start - 0.5 * period - sweep.start_ns
+        lag_stop = stop - 1.5 * period - sweep.end_ns
+        centres.append((sweep.start_ns + sweep.end_ns) / 2)
+        lags.append((lag_start + lag_stop) / 2)
+    return np.array(centres), np.array(lags)
+
+
+def _first_in(times: IntArray, state: BoolArray, around_ns: int, reach_ns: int) -> float | None:
+    """Time of the first frame near `around_ns` where `state` begins (None if it holds throughout)."""
+    near = np.flatnonzero(np.abs(times - around_ns) <= reach_ns)
+    if near.size == 0 or state[near[0]]:
+        return None
+    hits = near[state[near]]
+    return float(times[hits[0]]) if hits.size else None
 
 
 def _image_signal(video_s: FloatArray, motion: FloatArray) -> FloatArray:

@@ -98,10 +98,8 @@ def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
         expected = clock["video_start_ns"] - (
             clock["latency_s"] * 1e9 if methods[sid] == "image-motion" else 0
         )
-        # Known limit: the image-motion estimate is biased by the image changing while the probe lifts
-        # and lands beside each sweep (about 3 frames on this preset); it must still land the frames in
-        # their bins (test above).
-        tolerance = 5 * FRAME_NS if methods[sid] == "image-motion" else FRAME_NS
+        # Known limit: the image-motion estimate is within about 1.5 frames here, not one.
+        tolerance = 2 * FRAME_NS if methods[sid] == "image-motion" else FRAME_NS
         assert abs(subjects.loc[sid, "sync_offset_ns"] - expected) < tolerance, sid
 
 
