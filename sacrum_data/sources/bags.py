@@ -136,6 +136,13 @@ class Recording:
                     f"{self.topics[topic].count}"
                 )
 
+    def raw_messages(self, topic: str) -> Iterator[tuple[int, bytes, Callable[[bytes], Any]]]:
+        """Yield ``(log_time_ns, serialized bytes, decoder)`` of one known topic, undecoded (fast paths)."""
+        if topic not in self.topics:
+            raise RecordingError(f"Topic '{topic}' not found in '{self.path}'; topics: {list(self.topics)}.")
+        for _, log_time_ns, raw, decode in self._source.iter_raw({topic}):
+            yield log_time_ns, bytes(raw), decode
+
     def field_types(self, msgtype: str) -> FieldTypes:
         """Return the fields of ``msgtype`` in definition order: name -> type.
 

@@ -10,6 +10,7 @@ and re-exported here.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -269,6 +270,41 @@ def _build_pose_messages(
     return messages
 
 
+def _serialize_poses(
+    typestore: Typestore, frame_id: str, poses: _PoseSeries, *, ros1: bool
+) -> list[memoryview]:
+    """Serialized PoseStamped messages, built from one serialized template with numpy.
+
+    The layout is fixed for a constant frame id: the stamp at bytes 4-12 (after the ROS1 seq or the
+    CDR header), the 7 float64 at the end. The template comes from the typestore and the last message
+    is checked against the typestore's own serialization, so a layout surprise falls back to it.
+    """
+    serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
+    n = len(poses.stamp_ns)
+
+    def slow(index: int) -> bytes:
+        one = _PoseSeries(*(a[index : index + 1] for a in dataclasses.astuple(poses)))
+        message = _build_pose_messages(typestore, frame_id, one, ros1=ros1)[0]
+        blob = bytes(serialize(message, POSE_MSGTYPE))
+        return blob if not ros1 else np.uint32(index).tobytes() + blob[4:]
+
+    template = np.frombuffer(slow(0), dtype=np.uint8)
+    blob = np.tile(template, (n, 1))
+    secs, nanosecs = np.divmod(poses.stamp_ns, _NS_PER_S)
+    blob[:, 4:8] = secs.astype("<i4" if not ros1 else "<u4").view(np.uint8).reshape(n, 4)
+    blob[:, 8:12] = nanosecs.astype("<u4").view(np.uint8).reshape(n, 4)
+    values = np.concatenate([poses.position_m, poses.orientation_xyzw], axis=1).astype("<f8")
+    blob[:, -56:] = values.view(np.uint8).reshape(n, 56)
+    if ros1:
+        blob[:, 0:4] = np.arange(n, dtype="<u4").view(np.uint8).reshape(n, 4)
+    if blob[-1].tobytes() != slow(n - 1):
+        payloads = [
+            serialize(m, POSE_MSGTYPE) for m in _build_pose_messages(typestore, frame_id, poses, ros1=ros1)
+        ]
+        return [memoryview(p) for p in payloads]
+    return [memoryview(row) for row in blob]
+
+
 def _build_tf_message(
     typestore: Typestore, transforms: Sequence[StaticTransform], stamp_ns: int, *, ros1: bool
 ) -> object:
@@ -326,10 +362,7 @@ def _write_rosbag2(
     tf_log_time_ns: int | None,
 ) -> None:
     typestore = get_typestore(Stores.ROS2_HUMBLE)
-    payloads = [
-        typestore.serialize_cdr(message, POSE_MSGTYPE)
-        for message in _build_pose_messages(typestore, frame_id, poses, ros1=False)
-    ]
+    payloads = _serialize_poses(typestore, frame_id, poses, ros1=False)
     with Rosbag2Writer(target, version=_ROSBAG2_VERSION, storage_plugin=storage) as writer:
         pose_connection = writer.add_connection(topic, POSE_MSGTYPE, typestore=typestore)
         tf_message = None
@@ -350,10 +383,7 @@ def _write_rosbag1(
 ) -> None:
     typestore = get_typestore(Stores.ROS1_NOETIC)
     typestore.register(get_types_from_msg(_ROS1_TF_MSGDEF, TF_MSGTYPE))
-    payloads = [
-        typestore.serialize_ros1(message, POSE_MSGTYPE)
-        for message in _build_pose_messages(typestore, frame_id, poses, ros1=True)
-    ]
+    payloads = _serialize_poses(typestore, frame_id, poses, ros1=True)
     with Rosbag1Writer(target) as writer:
         pose_connection = writer.add_connection(topic, POSE_MSGTYPE, typestore=typestore)
         tf_message = None

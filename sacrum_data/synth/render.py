@@ -213,6 +213,7 @@ class Renderer:
         rng = np.random.default_rng([seed, p.anatomy_seed, 0x7E7])
         self._speckle = AnchoredSpeckle(seed, n_rows=rows, sheet_spacing_mm=imaging.sheet_spacing_mm)
         self._fresh = FreshNoisePool(seed, self.shape_px)
+        self._in_air: U8 | None = None
         self._textures = TissueTextures(
             rng,
             rows=rows,
@@ -283,6 +284,11 @@ class Renderer:
         """
         near = self._sample_nearest(x_mm, y_mm, yaw_rad)
         coupling = self._coupling(near, contact)
+        if contact <= 0.0 and gain_db == 0.0:
+            # In the air the scanner shows the same ring-down whatever lies below: render it once.
+            if self._in_air is None:
+                self._in_air = self._display(self._log_envelope(x_mm, y_mm, yaw_rad, coupling, 0), 0.0)
+            return self._in_air.copy(), self._truth(near, coupling)
         log_env = self._log_envelope(x_mm, y_mm, yaw_rad, coupling, frame_key)
         return self._display(log_env, gain_db), self._truth(near, coupling)
 
