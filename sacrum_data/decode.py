@@ -111,12 +111,16 @@ def _sample_video(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint
             stream = container.streams.video[0]
             duration = float(container.duration or 0) / av.time_base
             samples: list[npt.NDArray[np.uint8]] = []
+            seen: set[int | None] = set()
             for k in range(count):
                 if duration > 0:
                     target = int((k + 0.5) / count * duration / float(stream.time_base or 1))
                     container.seek(target, stream=stream, backward=True, any_frame=False)
                 frame = next(container.decode(stream), None)
-                if frame is not None:
+                # Targets closer than the key-frame interval land on the same key frame: a repeat
+                # looks unchanged, which hides the image from the detector; take each frame once.
+                if frame is not None and frame.pts not in seen:
+                    seen.add(frame.pts)
                     samples.append(np.asarray(frame.to_ndarray(format="gray"), dtype=np.uint8))
                 if duration <= 0:
                     break
@@ -125,7 +129,9 @@ def _sample_video(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint
             f"'{path}' is not a readable video ({error.strerror or error}); it is damaged: re-export it."
         ) from None
     if len(samples) < count // 2:
-        every = max(1, (probe_video(path).frame_count or count) // count)
+        # Matroska and AVI headers hold no frame count: estimate it from the duration, or every
+        # frame of a long video would be kept.
+        every = max(1, (_expected_count(inputs) or count) // count)
         return [f.gray for f in iter_video_frames(path, every=every)]
     return samples
 
