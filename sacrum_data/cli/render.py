@@ -13,18 +13,8 @@ def print_ingest_summary(result: IngestResult) -> None:
     console = Console()
     if result.reports:
         table = Table(title=f"ingested into {result.out}")
-        for name in (
-            "subject",
-            "frames",
-            "posed",
-            "sweeps",
-            "clock",
-            "offset (s)",
-            "residual",
-            "conf.",
-            "notes",
-        ):
-            table.add_column(name)
+        for name in ("subject", "frames", "posed", "sweeps", "clock", "video start", "residual", "conf."):
+            table.add_column(name, overflow="fold")
         for r in result.reports:
             table.add_row(
                 r.subject_id,
@@ -32,12 +22,12 @@ def print_ingest_summary(result: IngestResult) -> None:
                 str(r.n_posed_frames),
                 str(r.n_sweeps),
                 r.sync.method.value,
-                f"{r.sync.offset_ns * 1e-9:.3f}",
+                f"{(r.sync.offset_ns - r.pose_start_ns) * 1e-9:+.3f} s",
                 f"{r.sync.residual_ms:.1f} ms",
                 f"{r.sync.confidence:.2f}",
-                str(len(r.notes)),
             )
         console.print(table)
+        console.print("video start: relative to the first pose; residual: spread around one offset")
         console.print("video start: relative to the first pose; residual: spread around one offset")
         for r in result.reports:
             for note in r.notes:
