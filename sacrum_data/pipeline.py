@@ -77,8 +77,9 @@ class IngestConfig:
     """Column 0 = the end where the first sweep ends instead of where it starts."""
     accept_sync: bool = False
     """Use a low-confidence image-motion clock estimate instead of failing."""
-    max_pose_gap_ms: float = 100.0
-    """A frame needs poses on both sides within this gap, else it is dropped (and counted)."""
+    max_pose_gap_ms: float = 500.0
+    """A frame needs poses on both sides within this gap, else it is dropped (and counted). Sweeps are
+    straight and slow, so interpolating over half a second misplaces a frame by well under a mm."""
     max_unposed_fraction: float = 0.2
     """More frames than this fraction, within the pose recording's time span, without pose: an error."""
 

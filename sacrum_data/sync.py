@@ -69,8 +69,10 @@ def sync_from_timestamps(pts_ns: IntArray, stamps_ns: IntArray, method: SyncMeth
     if len(stamps_ns) != len(pts_ns):
         raise SyncError(f"{len(stamps_ns)} timestamps for {len(pts_ns)} video frames.")
     offsets = stamps_ns - pts_ns
-    offset = int(np.median(offsets))
-    residual = float(np.sqrt(np.mean((offsets - offset).astype(np.float64) ** 2)) * 1e-6)
+    # The first frame's time, not a median: with dropped frames (constant-rate presentation times and
+    # true capture times) the offsets grow along the video, and the spread is reported as the residual.
+    offset = int(offsets[0])
+    residual = float(np.sqrt(np.mean((offsets - np.median(offsets)).astype(np.float64) ** 2)) * 1e-6)
     return SyncResult(method, stamps_ns.astype(np.int64), offset, residual, 1.0)
 
 

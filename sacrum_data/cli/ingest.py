@@ -49,7 +49,7 @@ def ingest(
     reverse_rows: Annotated[bool | None, typer.Option(help="Row 0 = the last sweep acquired.")] = None,
     flip_cols: Annotated[bool | None, typer.Option(help="Column 0 = where the first sweep ends.")] = None,
     accept_sync: Annotated[bool, typer.Option(help="Use a low-confidence clock estimate anyway.")] = False,
-    max_pose_gap_ms: Annotated[float, typer.Option(help="Largest pose gap a frame may fall in.")] = 100.0,
+    max_pose_gap_ms: Annotated[float, typer.Option(help="Largest pose gap a frame may fall in.")] = 500.0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Subjects in parallel (0: one per core).")] = 0,
     force: Annotated[bool, typer.Option(help="Re-ingest subjects whose recordings did not change.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,

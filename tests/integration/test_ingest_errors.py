@@ -357,7 +357,7 @@ def test_too_many_frames_without_pose(case: Case) -> None:
         ]
 
     _rewrite_bag(case.subject, cut_holes)
-    case.assert_fails("S02", "no pose within 100 ms", "--max-pose-gap-ms")
+    case.assert_fails("S02", "no pose within 500 ms", "--max-pose-gap-ms")
 
 
 def test_wrong_sweep_count(case: Case) -> None:
