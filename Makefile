@@ -34,7 +34,9 @@ DEMO ?= demo
 demo: install
 	@if [ -d $(DEMO)/raw/S03 ]; then echo "reusing the synthetic cohort in $(DEMO)/raw"; \
 	else $(BIN)/sacrum-data synth $(DEMO)/raw --subjects 3 --seed 1 --preset tiny --force; fi
-	@echo "raw recordings: $(DEMO)/raw/S01 .. S03 (video, pose bag, timestamps); hidden truth: $(DEMO)/raw/_truth"
+	$(BIN)/sacrum-data ingest $(DEMO)/raw --out $(DEMO)/grids
+	$(BIN)/sacrum-data info $(DEMO)/grids
+	@echo "raw recordings: $(DEMO)/raw (hidden truth in $(DEMO)/raw/_truth); grid dataset: $(DEMO)/grids"
 
 bench: install
 	$(BIN)/python bench/synth_cohort.py --subjects 34 --preset paper --out bench/out/cohort
