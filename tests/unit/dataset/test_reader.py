@@ -151,3 +151,10 @@ def test_not_an_npz(tiny: Path) -> None:
     (tiny / "frames" / "S01.npz").write_bytes(b"not a zip")
     with pytest.raises(DatasetFormatError, match=r"Cannot read '.*S01.npz' as an .npz file"):
         open_dataset(tiny).load_frames("S01")
+
+
+def test_open_dataset_is_the_package_api() -> None:
+    import sacrum_data
+    from sacrum_data.dataset import open_dataset
+
+    assert sacrum_data.open_dataset is open_dataset
