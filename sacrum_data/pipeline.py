@@ -24,7 +24,7 @@ from sacrum_data.dataset import (
 )
 from sacrum_data.decode import DecodedFrames, decode_frames
 from sacrum_data.discover import FrameSourceKind, SubjectInputs, discover_subject, find_subject_folders
-from sacrum_data.errors import SweepError, SyncError
+from sacrum_data.errors import GridError, SweepError, SyncError
 from sacrum_data.grid import (
     BinSelection,
     FramePlacement,
@@ -149,9 +149,12 @@ def ingest_subject(
     n_outside, n_unposed = _check_pose_coverage(inputs, track, sync, valid, config)
     grid_config = GridConfig(config.cols, config.frames_per_bin, config.sampling, config.allow_repeat)
     placement = place_frames(layout, sync.frame_time_ns, position, valid, config.cols)
-    selection = select_bin_frames(
-        layout, placement, valid & ~decoded.duplicate, grid_config, inputs.subject_id
-    )
+    try:
+        selection = select_bin_frames(
+            layout, placement, valid & ~decoded.duplicate, grid_config, inputs.subject_id
+        )
+    except GridError as error:
+        raise GridError(f"'{inputs.frames}': {error}") from None
     report = SubjectReport(
         subject_id=inputs.subject_id,
         n_video_frames=len(decoded.images),
