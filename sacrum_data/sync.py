@@ -111,13 +111,13 @@ def sync_from_motion(
     times_s, offsets_s = local if local[0].size else (np.array([0.0]), np.array([offset_s]))
     coarse = np.round(pts_ns + np.interp(pts_ns * 1e-9, times_s, offsets_s) * 1e9).astype(np.int64)
     centres, corrections = edge_corrections(coarse, motion, layout)
-    if len(centres) >= 3:
+    if len(centres) >= 6:
         # Sweep starts and stops pin the clock to about a frame; the box correlation above only finds
         # the neighbourhood, biased by the image changing while the probe lands and lifts.
         frame_time = coarse - np.round(np.interp(coarse, centres, corrections)).astype(np.int64)
         times_s = centres * 1e-9
         offsets_s = np.interp(centres, coarse, frame_time - pts_ns) * 1e-9
-        notes.append(f"refined at the starts and stops of {len(centres)} sweeps")
+        notes.append(f"refined at the starts and stops of {len(centres) // 2} sweeps")
     else:
         frame_time = coarse
     residual = _line_residual_ms(times_s, offsets_s)
@@ -129,39 +129,59 @@ def sync_from_motion(
 def edge_corrections(
     frame_time_ns: IntArray, motion: FloatArray, layout: SweepLayout, *, search_s: float = 0.4
 ) -> tuple[FloatArray, FloatArray]:
-    """How late the frames' times are, per sweep, judged where each sweep starts and stops moving.
+    """How late the frames' times are, at each sweep's start and stop.
 
-    The image starts changing when the probe starts moving and stops when it stops. Thresholds differ
-    between the two signals, but their effect at a start and at a stop is opposite, so the mean of the
-    two lags is the clock error. A frame's motion is its change since the frame before, so its onset
-    lies half a frame earlier, and the first still frame's stop a frame and a half earlier.
+    The image starts changing when the probe starts moving and stops when it stops. The two signals'
+    thresholds differ, which delays a start and advances a stop by the same amount: that bias is the
+    median half-difference of the start and stop lags over all sweeps, and is taken out of both. A
+    frame's motion is its change since the frame before, so its onset lies half a frame earlier, and
+    the first still frame's stop a frame and a half earlier. Dropped frames inside a sweep make its
+    stop later than its start; the lag is interpolated linearly between them.
 
     Returns:
-        Robot-clock times of the sweeps' centres (K,) and the lag of the frame times there (K,), ns.
+        Robot-clock times of the sweeps' starts and stops (2K,), increasing, and the lag of the frame
+        times there (2K,), ns.
     """
     smooth = median_filter(motion.astype(np.float64), size=5, mode="nearest")
     low, high = np.percentile(smooth, [10, 90])
     moving = smooth > low + 0.5 * (high - low)
-    steady = moving & np.roll(moving, -1) & np.roll(moving, -2)
-    still = ~moving & ~np.roll(moving, -1) & ~np.roll(moving, -2)
+    steady = _holds(moving, 3)
+    # The probe dwells still after each sweep: a stop lasts, a dark stretch mid-sweep rarely does.
+    still = _holds(~moving, 8)
     period = float(np.median(np.diff(frame_time_ns)))
     reach = int(search_s * 1e9)
-    centres, lags = [], []
+    edges = []
     for sweep in layout.sweeps:
-        start = _first_in(frame_time_ns, steady, sweep.start_ns, reach)
-        stop = _first_in(frame_time_ns, still, sweep.end_ns, reach)
-        if start is None or stop is None:
-            continue
-        lag_start = start - 0.5 * period - sweep.start_ns
-        lag_stop = stop - 1.5 * period - sweep.end_ns
-        centres.append((sweep.start_ns + sweep.end_ns) / 2)
-        lags.append((lag_start + lag_stop) / 2)
-    return np.array(centres), np.array(lags)
+        start = _first_in(frame_time_ns, steady, sweep.start_ns, reach, reach)
+        # Frames dropped inside the sweep make a constant-rate video's frames early: the stop shows
+        # up to a second early (a burst of 30 frames).
+        stop = _first_in(frame_time_ns, still, sweep.end_ns, int(1e9), reach)
+        if start is not None and stop is not None:
+            lag_start = start - 0.5 * period - sweep.start_ns
+            lag_stop = stop - 1.5 * period - sweep.end_ns
+            edges.append((sweep.start_ns, sweep.end_ns, lag_start, lag_stop))
+    if not edges:
+        return np.array([]), np.array([])
+    bias = float(np.median([(a - b) / 2 for _, _, a, b in edges]))
+    times = np.array([t for s, e, _, _ in edges for t in (s, e)], dtype=np.float64)
+    lags = np.array([lag for _, _, a, b in edges for lag in (a - bias, b + bias)])
+    return times, lags
 
 
-def _first_in(times: IntArray, state: BoolArray, around_ns: int, reach_ns: int) -> float | None:
+def _holds(state: BoolArray, frames: int) -> BoolArray:
+    """Where `state` is true for this and the next `frames - 1` frames."""
+    held = state.copy()
+    for k in range(1, frames):
+        held[:-k] &= state[k:]
+        held[-k:] = False
+    return held
+
+
+def _first_in(
+    times: IntArray, state: BoolArray, around_ns: int, before_ns: int, after_ns: int
+) -> float | None:
     """Time of the first frame near `around_ns` where `state` begins (None if it holds throughout)."""
-    near = np.flatnonzero(np.abs(times - around_ns) <= reach_ns)
+    near = np.flatnonzero((times >= around_ns - before_ns) & (times <= around_ns + after_ns))
     if near.size == 0 or state[near[0]]:
         return None
     hits = near[state[near]]
