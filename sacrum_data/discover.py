@@ -9,7 +9,8 @@ from pathlib import Path
 from sacrum_data.errors import RecordingError
 from sacrum_data.session import SESSION_FILE, SessionSettings, read_session
 from sacrum_data.sources.bags import find_recordings, open_recording
-from sacrum_data.sources.video import find_png_sequences, find_timestamps_sidecar, find_videos
+from sacrum_data.sources.frame_tables import find_png_sequences, find_timestamps_sidecar
+from sacrum_data.sources.video import find_videos
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 

@@ -36,8 +36,8 @@ from sacrum_data.grid import (
 from sacrum_data.parallel import Progress, run_parallel
 from sacrum_data.records import PoseTrack
 from sacrum_data.sources.bags import open_recording
+from sacrum_data.sources.frame_tables import read_frame_timestamps
 from sacrum_data.sources.poses import find_pose_candidates, read_pose_track, select_pose_candidate
-from sacrum_data.sources.video import read_frame_timestamps
 from sacrum_data.sweeps import SweepConfig, SweepLayout, find_sweeps
 from sacrum_data.sync import (
     SyncConfig,

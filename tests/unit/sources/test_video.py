@@ -19,20 +19,22 @@ from av.video.stream import VideoStream
 
 from sacrum_data.crop import CropBox
 from sacrum_data.errors import ConfigError, RecordingError
+from sacrum_data.sources.frame_tables import (
+    find_png_sequences,
+    find_timestamps_sidecar,
+    iter_png_frames,
+    read_frame_timestamps,
+    read_png_sequence,
+)
 from sacrum_data.sources.video import (
     ChannelOrder,
     LumaRange,
     VideoDecodeError,
     VideoFrame,
     convert_to_gray8,
-    find_png_sequences,
-    find_timestamps_sidecar,
     find_videos,
-    iter_png_frames,
     iter_video_frames,
     probe_video,
-    read_frame_timestamps,
-    read_png_sequence,
 )
 from sacrum_data.synth.video_writer import GrabberVideoWriter, VideoCodec
 
