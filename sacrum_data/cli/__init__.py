@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from sacrum_data import __version__
-from sacrum_data.cli import datasets, ingest, synth
+from sacrum_data.cli import datasets, ingest, labels, legacy, synth
 from sacrum_data.cli._common import state
 
 app = typer.Typer(
@@ -23,6 +23,11 @@ app.command("ingest", no_args_is_help=True)(ingest.ingest)
 app.command("inspect", no_args_is_help=True)(datasets.inspect)
 app.command("info", no_args_is_help=True)(datasets.info)
 app.command("validate", no_args_is_help=True)(datasets.validate)
+app.command("import-legacy", no_args_is_help=True)(legacy.import_legacy)
+app.command("export-legacy", no_args_is_help=True)(legacy.export_legacy)
+app.command("label", no_args_is_help=True)(labels.label)
+app.command("split", no_args_is_help=True)(labels.split)
+app.command("sheet", no_args_is_help=True)(labels.sheet)
 
 
 def _show_version(value: bool) -> None:

@@ -54,6 +54,7 @@ def _is_subject(path: Path) -> bool:
 def info(grids: Annotated[Path, typer.Argument(help="A grid dataset folder.")]) -> None:
     """Show a dataset's subjects, shapes, version and history."""
     from sacrum_data.dataset import open_dataset
+    from sacrum_data.labels import summarize_labels
 
     with reporting_errors():
         ds = open_dataset(grids)
@@ -63,6 +64,7 @@ def info(grids: Annotated[Path, typer.Argument(help="A grid dataset folder.")]) 
         typer.echo(f"  grid {rows} x {cols} bins x {k} frames, frames {height} x {width} uint8")
         subjects = ds.subjects
         bins = ds.bins
+        provenance = summarize_labels(bins)
         for sid in ds.subject_ids:
             row = subjects[subjects.subject_id == sid].iloc[0]
             mine = bins[bins.subject_id == sid]
@@ -73,9 +75,15 @@ def info(grids: Annotated[Path, typer.Argument(help="A grid dataset folder.")]) 
                 f"  {sid}: split {split}, clock {row.sync_method}, {labelled}/{len(mine)} bins labelled, "
                 f"{goals} sacrum"
             )
+            for p in provenance.get(sid, []):
+                when = f"{p.last_labelled_at:%Y-%m-%d %H:%M} UTC" if p.last_labelled_at else "?"
+                typer.echo(f"    labels: {p.n_bins} bins {p.source} by {p.annotator}, last {when}")
         typer.echo("history:")
         for entry in ds.history:
             typer.echo(f"  {entry.when}  {entry.action}  {entry.version[:12]}  {entry.summary}")
+            if entry.action in ("label", "split"):
+                shown = {k: v for k, v in entry.parameters.items() if k not in ("labelled_at", "bins")}
+                typer.echo(f"    {', '.join(f'{k}: {v}' for k, v in shown.items())}")
 
 
 def validate(grids: Annotated[Path, typer.Argument(help="A grid dataset folder.")]) -> None:

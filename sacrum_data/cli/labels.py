@@ -1,0 +1,113 @@
+"""`sacrum-data label`, `split` and `sheet`: sacrum labels, subject splits and contact sheets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from sacrum_data.cli._common import reporting_errors
+
+_GRIDS = Annotated[Path, typer.Argument(help="A grid dataset folder.")]
+
+
+def label(
+    grids: _GRIDS,
+    subject: Annotated[
+        str | None,
+        typer.Option(help="The subject to label (--set, --clear); with --export or --from-truth: only it."),
+    ] = None,
+    set_bins: Annotated[
+        str | None,
+        typer.Option(
+            "--set",
+            help="The subject's sacrum bins as 'row,col row,col ...'; every other bin becomes not-sacrum.",
+        ),
+    ] = None,
+    clear: Annotated[bool, typer.Option("--clear", help="Make every bin of the subject unlabelled.")] = False,
+    from_csv: Annotated[
+        Path | None,
+        typer.Option(
+            "--from", help="Set the bins listed in a CSV: subject,row,col,is_sacrum (0/1/true/false)."
+        ),
+    ] = None,
+    export: Annotated[
+        Path | None, typer.Option(help="Write every labelled bin to this CSV (no new version).")
+    ] = None,
+    from_truth: Annotated[
+        Path | None,
+        typer.Option(help="Label every subject from a synthetic cohort's hidden truth (RAW/_truth)."),
+    ] = None,
+    annotator: Annotated[
+        str | None, typer.Option(help="Who labels (stored with every label); default: your user name.")
+    ] = None,
+) -> None:
+    """Label sacrum bins without the labelling page; each run makes one new dataset version."""
+    from sacrum_data.labels import LabelMode, LabelRequest, export_labels, label_dataset, parse_bin_list
+
+    given = {"--set": set_bins is not None, "--clear": clear, "--from": from_csv, "--export": export}
+    chosen = [name for name, value in {**given, "--from-truth": from_truth}.items() if value]
+    if len(chosen) != 1:
+        raise typer.BadParameter(
+            f"give exactly one of --set, --clear, --from, --export, --from-truth (got {chosen or 'none'})"
+        )
+    with reporting_errors():
+        if export is not None:
+            n_rows = export_labels(grids, export, subject)
+            typer.echo(f"wrote {n_rows} labelled bins of {grids} to {export}")
+            return
+        mode = {"--set": LabelMode.SET, "--clear": LabelMode.CLEAR, "--from": LabelMode.CSV}.get(
+            chosen[0], LabelMode.TRUTH
+        )
+        bins = parse_bin_list(set_bins) if set_bins is not None else ()
+        request = LabelRequest(mode, subject, bins, from_csv or from_truth, annotator)
+        result = label_dataset(grids, request)
+    stamp = result.stamp
+    typer.echo(
+        f"labelled {', '.join(result.subjects)}: {result.n_sacrum} sacrum, {result.n_not_sacrum} not sacrum, "
+        f"{result.n_cleared} cleared ({stamp.source}, by {stamp.annotator})"
+    )
+    for note in result.notes:
+        typer.echo(f"  {note}")
+    typer.echo(f"dataset {grids}: version {result.version[:12]} (was {result.parent_version[:12]})")
+
+
+def split(
+    grids: _GRIDS,
+    val: Annotated[str, typer.Option(help="Validation subjects: a count drawn at random, or ids 'A,B'.")],
+    test: Annotated[str, typer.Option(help="Test subjects: a count drawn at random, or ids 'C,D'.")],
+    seed: Annotated[int, typer.Option(help="Seed of the random draw (the same seed, the same split).")] = 0,
+) -> None:
+    """Split the subjects into train, val and test (stored in subjects.parquet; replaces a split)."""
+    from sacrum_data.dataset import Split
+    from sacrum_data.splits import SplitRequest, parse_subject_choice, split_dataset
+
+    with reporting_errors():
+        request = SplitRequest(parse_subject_choice(val), parse_subject_choice(test), seed)
+        result = split_dataset(grids, request)
+    for name in Split:
+        members = result.members(name)
+        typer.echo(f"{name:>5}: {len(members)}" + (f"  {' '.join(members)}" if members else ""))
+    if result.replaced:
+        typer.echo("the previous split was replaced (see the history in `sacrum-data info`)")
+    typer.echo(f"dataset {grids}: version {result.version[:12]} (was {result.parent_version[:12]})")
+
+
+def sheet(
+    grids: _GRIDS,
+    subject: Annotated[str, typer.Option(help="The subject to show.")],
+    out: Annotated[Path | None, typer.Option(help="The PNG to write; default: SUBJECT.png.")] = None,
+    slot: Annotated[
+        int | None, typer.Option(help="Which frame of each bin to show; default: the middle one.")
+    ] = None,
+    thumb_height: Annotated[int, typer.Option(help="Thumbnail height, pixels.")] = 64,
+) -> None:
+    """Write a contact sheet of one subject's grid: thumbnails, row and column numbers, sacrum outlined."""
+    from sacrum_data.sheet import SheetConfig, write_sheet
+
+    with reporting_errors():
+        info = write_sheet(grids, subject, out or Path(f"{subject}.png"), SheetConfig(thumb_height, slot))
+    labelled = f"{info.n_sacrum} sacrum bins outlined" if info.n_labelled else "unlabelled"
+    layout = info.layout
+    typer.echo(f"wrote {info.path} ({layout.width} x {layout.height} px, slot {info.slot}, {labelled})")
