@@ -35,8 +35,12 @@ demo: install
 	@if [ -d $(DEMO)/raw/S03 ]; then echo "reusing the synthetic cohort in $(DEMO)/raw"; \
 	else $(BIN)/sacrum-data synth $(DEMO)/raw --subjects 3 --seed 1 --preset tiny --force; fi
 	$(BIN)/sacrum-data ingest $(DEMO)/raw --out $(DEMO)/grids
+	$(BIN)/sacrum-data label $(DEMO)/grids --from-truth $(DEMO)/raw/_truth
+	$(BIN)/sacrum-data split $(DEMO)/grids --val 1 --test 1 --seed 0
+	$(BIN)/sacrum-data sheet $(DEMO)/grids --subject S01 --out $(DEMO)/S01_sheet.png
 	$(BIN)/sacrum-data info $(DEMO)/grids
-	@echo "raw recordings: $(DEMO)/raw (hidden truth in $(DEMO)/raw/_truth); grid dataset: $(DEMO)/grids"
+	@echo "raw recordings: $(DEMO)/raw (hidden truth in $(DEMO)/raw/_truth); grid dataset: $(DEMO)/grids;"
+	@echo "contact sheet of S01 with its sacrum bins outlined: $(DEMO)/S01_sheet.png"
 
 bench: install
 	$(BIN)/python bench/synth_cohort.py --subjects 34 --preset paper --out bench/out/cohort
