@@ -42,15 +42,24 @@ def label(
     annotator: Annotated[
         str | None, typer.Option(help="Who labels (stored with every label); default: your user name.")
     ] = None,
+    host: Annotated[str, typer.Option(help="The labelling page: the address to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="The labelling page: the port (0: a free one).")] = 0,
+    no_browser: Annotated[
+        bool, typer.Option("--no-browser", help="The labelling page: print its address, open no browser.")
+    ] = False,
 ) -> None:
-    """Label sacrum bins without the labelling page; each run makes one new dataset version."""
+    """Label sacrum bins: with no mode option, on the labelling page; each save or run makes one version."""
     from sacrum_data.labels import LabelMode, LabelRequest, export_labels, label_dataset, parse_bin_list
 
     given = {"--set": set_bins is not None, "--clear": clear, "--from": from_csv, "--export": export}
     chosen = [name for name, value in {**given, "--from-truth": from_truth}.items() if value]
+    if not chosen and subject is None:
+        _serve_page(grids, host, port, annotator, open_browser=not no_browser)
+        return
     if len(chosen) != 1:
         raise typer.BadParameter(
-            f"give exactly one of --set, --clear, --from, --export, --from-truth (got {chosen or 'none'})"
+            f"give exactly one of --set, --clear, --from, --export, --from-truth, or none of them and no "
+            f"--subject for the labelling page (got {chosen or 'none'})"
         )
     with reporting_errors():
         if export is not None:
@@ -71,6 +80,25 @@ def label(
     for note in result.notes:
         typer.echo(f"  {note}")
     typer.echo(f"dataset {grids}: version {result.version[:12]} (was {result.parent_version[:12]})")
+
+
+def _serve_page(grids: Path, host: str, port: int, annotator: str | None, *, open_browser: bool) -> None:
+    import webbrowser
+
+    from sacrum_data.labelui import LabelServer, PageConfig
+
+    with reporting_errors():
+        server = LabelServer(grids, PageConfig(host, port, annotator))
+    typer.echo(f"labelling page for {grids}: {server.url}")
+    typer.echo("Ctrl-C stops the server (save first: unsaved edits live in the page only)")
+    if open_browser:
+        webbrowser.open(server.url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        typer.echo("stopped")
+    finally:
+        server.server_close()
 
 
 def split(
