@@ -75,6 +75,8 @@ class IngestConfig:
     """Row 0 = the last sweep acquired instead of the first."""
     flip_cols: bool | None = None
     """Column 0 = the end where the first sweep ends instead of where it starts."""
+    video_latency_ms: float | None = None
+    """The grabber's latency, applied to recorded frame times (default: session.yaml's, else none)."""
     accept_sync: bool = False
     """Use a low-confidence image-motion clock estimate instead of failing."""
     max_pose_gap_ms: float = 500.0
@@ -212,7 +214,34 @@ def _synchronise(
     config: IngestConfig,
     stamps: np.ndarray | None = None,
 ) -> SyncResult:
-    """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's)."""
+    """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's).
+
+    Recorded times are capture times; a known grabber latency moves them back to when the images were
+    acquired. An image-motion estimate aligns what the frames show already.
+    """
+    sync = _clock(inputs, decoded, layout, config, stamps)
+    latency_ms = (
+        config.video_latency_ms if config.video_latency_ms is not None else inputs.session.video_latency_ms
+    )
+    if not latency_ms or sync.method == SyncMethod.IMAGE_MOTION:
+        return sync
+    shift = round(latency_ms * 1e6)
+    note = f"frames acquired {latency_ms:g} ms before their recorded times (video_latency_ms)"
+    return replace(
+        sync,
+        frame_time_ns=sync.frame_time_ns - shift,
+        offset_ns=sync.offset_ns - shift,
+        notes=(*sync.notes, note),
+    )
+
+
+def _clock(
+    inputs: SubjectInputs,
+    decoded: DecodedFrames,
+    layout: SweepLayout,
+    config: IngestConfig,
+    stamps: np.ndarray | None,
+) -> SyncResult:
     pts = decoded.pts_ns
     if inputs.timestamps is not None:
         stamps = read_frame_timestamps(inputs.timestamps) if stamps is None else stamps

@@ -28,6 +28,9 @@ class SessionSettings:
     """File or folder name of the pose recording when the folder holds several."""
     video_start_ns: int | None = None
     """Robot-clock time (ns) of the video's first frame, when the grabber gave no timestamps."""
+    video_latency_ms: float | None = None
+    """How long before its timestamp a frame's image was acquired (the grabber's latency, e.g. from a
+    temporal calibration); applied to recorded timestamps and to video_start_ns, not to estimates."""
     crop: tuple[int, int, int, int] | None = None
     """The ultrasound image's box on the screen capture: x, y, width, height in pixels."""
     sweeps: int | None = None
@@ -77,6 +80,12 @@ def _convert(path: Path, key: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"'{key}' in '{path}' must be an integer, got {value!r}.")
         return value
+    if key == "video_latency_ms":
+        if isinstance(value, bool) or not isinstance(value, int | float) or not -1000 <= value <= 1000:
+            raise ConfigError(
+                f"'video_latency_ms' in '{path}' must be a number of ms in [-1000, 1000], got {value!r}."
+            )
+        return float(value)
     if key == "pose_frames":
         parts = value.split(",") if isinstance(value, str) else value
         if (

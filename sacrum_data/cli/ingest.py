@@ -49,6 +49,10 @@ def ingest(
     reverse_rows: Annotated[bool | None, typer.Option(help="Row 0 = the last sweep acquired.")] = None,
     flip_cols: Annotated[bool | None, typer.Option(help="Column 0 = where the first sweep ends.")] = None,
     accept_sync: Annotated[bool, typer.Option(help="Use a low-confidence clock estimate anyway.")] = False,
+    video_latency_ms: Annotated[
+        float | None,
+        typer.Option(help="Grabber latency: images precede their timestamps by this [session.yaml]."),
+    ] = None,
     max_pose_gap_ms: Annotated[float, typer.Option(help="Largest pose gap a frame may fall in.")] = 500.0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Subjects in parallel (0: one per core).")] = 0,
     force: Annotated[bool, typer.Option(help="Re-ingest subjects whose recordings did not change.")] = False,
@@ -70,6 +74,7 @@ def ingest(
         flip_cols=flip_cols,
         accept_sync=accept_sync,
         max_pose_gap_ms=max_pose_gap_ms,
+        video_latency_ms=video_latency_ms,
     )
     with reporting_errors(), SubjectProgress(quiet=quiet, unit="frames") as progress:
         result = ingest_raw(raw, out, config, jobs=jobs or None, force=force, on_progress=progress.update)

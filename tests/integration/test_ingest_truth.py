@@ -26,7 +26,7 @@ def _run(*args: str) -> None:
 @pytest.fixture(scope="module")
 def ingested(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """S01 with its timestamps sidecar, S02 without (image motion), S03 with video_start_ns in session.yaml;
-    S04 from a ROS1 bag."""
+    S04 from a ROS1 bag; S05 = S01 with its grabber latency given in session.yaml."""
     base = tmp_path_factory.mktemp("synth")
     _run("synth", str(base / "mcap"), "--subjects", "1", "--preset", "tiny", "--seed", "7", "--jobs", "1")
     _run(
@@ -47,13 +47,15 @@ def ingested(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     )
     raw = base / "raw"
     (raw / "_truth").mkdir(parents=True)
-    for sid, source in (("S01", "mcap"), ("S02", "mcap"), ("S03", "mcap"), ("S04", "ros1")):
+    for sid, source in (("S01", "mcap"), ("S02", "mcap"), ("S03", "mcap"), ("S04", "ros1"), ("S05", "mcap")):
         shutil.copytree(base / source / "S01", raw / sid)
         shutil.copytree(base / source / "_truth" / "S01", raw / "_truth" / sid)
     for sid in ("S02", "S03"):
         next((raw / sid).glob("*.timestamps.csv")).unlink()
     start = json.loads((raw / "_truth" / "S03" / "subject.json").read_text())["clock"]["video_start_ns"]
     (raw / "S03" / "session.yaml").write_text(f"video_start_ns: {start}\n")
+    latency = json.loads((raw / "_truth" / "S05" / "subject.json").read_text())["clock"]["latency_s"]
+    (raw / "S05" / "session.yaml").write_text(f"video_latency_ms: {latency * 1e3}\n")
     grids = base / "grids"
     _run("ingest", str(raw), "--out", str(grids), "--jobs", "2")
     return raw, grids
@@ -66,7 +68,7 @@ def _stored_vs_truth(raw: Path, grids: Path, sid: str) -> tuple[pd.DataFrame, pd
     return stored, truth.loc[stored.source_frame_index.to_numpy()]
 
 
-@pytest.mark.parametrize("sid", ["S01", "S02", "S03", "S04"])
+@pytest.mark.parametrize("sid", ["S01", "S02", "S03", "S04", "S05"])
 def test_stored_frames_lie_in_their_true_bins(ingested: tuple[Path, Path], sid: str) -> None:
     raw, grids = ingested
     stored, truth = _stored_vs_truth(raw, grids, sid)
@@ -81,6 +83,17 @@ def test_stored_frames_lie_in_their_true_bins(ingested: tuple[Path, Path], sid: 
     assert np.median(error_mm) < 3.0
 
 
+def test_a_known_latency_moves_frames_to_where_they_were_acquired(ingested: tuple[Path, Path]) -> None:
+    raw, grids = ingested
+    errors = {}
+    for sid in ("S01", "S05"):
+        stored, truth = _stored_vs_truth(raw, grids, sid)
+        errors[sid] = np.median(np.abs(stored.timestamp_ns.to_numpy() - truth.acquisition_ns.to_numpy()))
+    # S05 is S01 with its latency given: what remains is the scanner's frame period (up to 1 / 30 s).
+    assert errors["S05"] < errors["S01"]
+    assert errors["S05"] < FRAME_NS
+
+
 def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
     raw, grids = ingested
     subjects = open_dataset(grids).subjects.set_index("subject_id")
@@ -90,6 +103,7 @@ def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
         "S02": "image-motion",
         "S03": "session-video-start",
         "S04": "timestamps-csv",
+        "S05": "timestamps-csv",
     }
     for sid in ("S01", "S02", "S03", "S04"):
         clock = json.loads((raw / "_truth" / sid / "subject.json").read_text())["clock"]
@@ -109,4 +123,4 @@ def test_dataset_validates_and_reingest_skips(ingested: tuple[Path, Path]) -> No
     assert result.exit_code == 0, result.output
     result = runner.invoke(app, ["ingest", str(raw), "--out", str(grids), "--quiet"])
     assert result.exit_code == 0
-    assert "unchanged, skipped: S01, S02, S03, S04" in result.output
+    assert "unchanged, skipped: S01, S02, S03, S04, S05" in result.output
