@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import av
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -40,13 +41,20 @@ class DecodedFrames:
     """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first."""
     duplicate: npt.NDArray[np.bool_]
     """The frame repeats the previous one (a grabber or a scanner slower than it showed it twice)."""
+    shift_px: npt.NDArray[np.float64]
+    """In-plane shift from the previous frame along the probe's axis, in pixels of the shrunk copy
+    (phase correlation; only measured when asked for, else zeros)."""
     crop: CropBox
     crop_detected: bool
     screen_hw: tuple[int, int]
 
 
 def decode_frames(
-    inputs: SubjectInputs, size_hw: tuple[int, int], progress: Callable[[int, int], None] | None = None
+    inputs: SubjectInputs,
+    size_hw: tuple[int, int],
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    measure_shift: bool = False,
 ) -> DecodedFrames:
     """Find the ultrasound region (or take session.yaml's), then decode every frame once.
 
@@ -58,11 +66,19 @@ def decode_frames(
     pts: list[int] = []
     images: list[npt.NDArray[np.uint8]] = []
     motion: list[float] = []
+    shifts: list[float] = []
     previous: npt.NDArray[np.float32] | None = None
+    window: npt.NDArray[np.float32] | None = None
     for frame in _iter_frames(inputs, box=box):
         image = crop_and_resize(frame.gray, CropBox(0, 0, box.w, box.h), size_hw)
         small = image[::MOTION_STRIDE, ::MOTION_STRIDE].astype(np.float32)
         motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
+        if measure_shift:
+            if window is None:
+                window = np.asarray(cv2.createHanningWindow((small.shape[1], small.shape[0]), cv2.CV_32F))
+            shifts.append(
+                0.0 if previous is None else float(cv2.phaseCorrelate(previous, small, window)[0][0])
+            )
         previous = small
         pts.append(frame.pts_ns)
         images.append(image)
@@ -76,7 +92,10 @@ def decode_frames(
     threshold = DUPLICATE_FRACTION * float(np.median(moves[1:])) if len(moves) > 1 else 0.0
     duplicate = moves <= threshold
     duplicate[0] = False
-    return DecodedFrames(np.asarray(pts, dtype=np.int64), images, moves, duplicate, box, detected, screen)
+    shift = np.asarray(shifts) if measure_shift else np.zeros(len(images))
+    return DecodedFrames(
+        np.asarray(pts, dtype=np.int64), images, moves, duplicate, shift, box, detected, screen
+    )
 
 
 def _crop_box(inputs: SubjectInputs) -> tuple[CropBox, bool, tuple[int, int]]:

@@ -64,7 +64,8 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
             f"{(s.end_ns - s.start_ns) * 1e-9:.1f} s{' (reversed)' if s.reversed_ else ''}"
             for s in layout.sweeps
         )
-        decoded = decode_frames(inputs, config.frame_size_hw)
+        estimated = inputs.timestamps is None and inputs.session.video_start_ns is None
+        decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=estimated)
         sync = _synchronise(inputs, decoded, layout, config)
     except SacrumDataError as error:
         problems.append(str(error))

@@ -145,7 +145,9 @@ def ingest_subject(
     layout = _find_layout(inputs, track, config)
     # A bad sidecar is reported before the long decode, not after it.
     stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
-    decoded = decode_frames(inputs, config.frame_size_hw, progress)
+    estimated = inputs.timestamps is None and inputs.frame_kind == FrameSourceKind.VIDEO
+    estimated &= inputs.session.video_start_ns is None
+    decoded = decode_frames(inputs, config.frame_size_hw, progress, measure_shift=estimated)
     sync = _synchronise(inputs, decoded, layout, config, stamps)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = _check_pose_coverage(inputs, track, sync, valid, config)
@@ -259,7 +261,7 @@ def _clock(
         return sync_from_start(pts - pts[0], inputs.session.video_start_ns)
     motion_config = SyncConfig(accept_low_confidence=config.accept_sync)
     try:
-        return sync_from_motion(pts, decoded.motion, layout, motion_config)
+        return sync_from_motion(pts, decoded.motion, layout, motion_config, decoded.shift_px)
     except SyncError as error:
         raise SyncError(f"'{inputs.frames}': {error}") from None
 

@@ -23,6 +23,11 @@ GRID_S = 0.005
 """Resolution of the motion signals that are correlated (5 ms, a sixth of a frame at 30 fps)."""
 EDGE_S = 2.0
 LOCAL_SEARCH_S = 0.5
+BURST_CONTEXT = 15
+"""Frames each side whose mean step is the local step."""
+BURST_RATIO = 4.0
+BURST_MIN_PX = 1.5
+"""A step above 4x the local one, and above 1.5 px, is a burst of dropped frames (single drops pass)."""
 
 
 class SyncMethod(StrEnum):
@@ -81,8 +86,36 @@ def sync_from_start(pts_ns: IntArray, video_start_ns: int) -> SyncResult:
     return SyncResult(SyncMethod.SESSION_START, pts_ns + video_start_ns, video_start_ns, 0.0, 1.0)
 
 
+def restore_dropped_frames(pts_ns: IntArray, shift_px: FloatArray) -> tuple[IntArray, int]:
+    """Presentation times with the frames a constant-rate video lost put back in.
+
+    While the probe sweeps, the image slides by about the same step every frame; a step many times the
+    local mean means the grabber dropped frames there (a burst), and by how many.
+
+    Returns:
+        The corrected times (N,) and the number of dropped frames found.
+    """
+    step = np.abs(shift_px)
+    kernel = np.ones(2 * BURST_CONTEXT + 1)
+    kernel[BURST_CONTEXT] = 0.0
+    local = np.convolve(step, kernel, mode="same") / kernel.sum()
+    moving = step > 0.2
+    typical = float(np.median(step[moving])) if moving.any() else 0.0
+    # Only where the image slides steadily (sweeping): landing and lifting make jumps of their own.
+    neighbours = np.maximum(np.roll(step, 1), np.roll(step, -1))
+    steady = (local > 0.5 * typical) & (neighbours < 2.0 * local)
+    burst = steady & (step > BURST_RATIO * local) & (step > BURST_MIN_PX)
+    missing = np.where(burst, np.round(step / np.maximum(local, 1e-9)) - 1, 0).astype(np.int64)
+    period = int(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0
+    return pts_ns + np.cumsum(missing) * period, int(missing.sum())
+
+
 def sync_from_motion(
-    pts_ns: IntArray, motion: FloatArray, layout: SweepLayout, config: SyncConfig
+    pts_ns: IntArray,
+    motion: FloatArray,
+    layout: SweepLayout,
+    config: SyncConfig,
+    shift_px: FloatArray | None = None,
 ) -> SyncResult:
     """Estimate frame times by matching image motion to the sweeps: moving images while sweeping, still ones
     in the pauses and in the air.
@@ -90,6 +123,13 @@ def sync_from_motion(
     Raises:
         SyncError: if the match is ambiguous or weak and low confidence is not accepted.
     """
+    notes: list[str] = []
+    if shift_px is not None:
+        pts_ns, n_missing = restore_dropped_frames(pts_ns, shift_px)
+        if n_missing:
+            notes.append(
+                f"{n_missing} frames dropped by the grabber found from image shifts and put back in time"
+            )
     video_s = (pts_ns - pts_ns[0]) * 1e-9
     image = _image_signal(video_s, motion)
     robot_t0 = layout.sweeps[0].start_ns - int(EDGE_S * 2e9)
@@ -97,7 +137,7 @@ def sync_from_motion(
     lag, ratio = _best_lag(image, robot)
     offset_s = lag * GRID_S + robot_t0 * 1e-9 - pts_ns[0] * 1e-9
     confidence = _overlap_correlation(image, robot, lag)
-    notes = [f"image-motion match: correlation {confidence:.2f}, next-best peak {ratio:.0%} of the best"]
+    notes.append(f"image-motion match: correlation {confidence:.2f}, next-best peak {ratio:.0%} of the best")
     # Shifting by one sweep period still overlaps all sweeps but one, so a true match's runner-up is
     # about (n - 1) / n of it; ambiguity shows as a runner-up closer than half a sweep's share.
     ambiguous = ratio > 1.0 - 0.5 / len(layout.sweeps)

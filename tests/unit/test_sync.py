@@ -102,3 +102,21 @@ def test_interpolation_is_linear_and_slerp_and_drops_frames_in_gaps() -> None:
     angle = Rotation.from_quat(quat[1]).as_euler("xyz", degrees=True)[2]
     assert angle == pytest.approx(135.0)
     assert np.isnan(pos[2]).all()
+
+
+def test_bursts_of_dropped_frames_are_found_from_image_shifts() -> None:
+    from sacrum_data.sync import restore_dropped_frames
+
+    rng = np.random.default_rng(0)
+    period = 33_333_333
+    pts = np.arange(600, dtype=np.int64) * period
+    shift = np.concatenate([np.zeros(100), np.full(400, 0.5), np.zeros(100)]) + rng.normal(0, 0.03, 600)
+    shift[100] = 4.0  # the probe lands: a jump where the image did not slide steadily before
+    restored, found = restore_dropped_frames(pts, shift)
+    assert found == 0
+    assert np.array_equal(restored, pts)
+    shift[300] = 0.5 * 13  # 12 frames lost between frames 299 and 300
+    restored, found = restore_dropped_frames(pts, shift)
+    assert found == 12
+    assert np.array_equal(restored[:300], pts[:300])
+    assert np.array_equal(restored[300:], pts[300:] + 12 * period)
