@@ -8,7 +8,7 @@ from pathlib import Path
 from sacrum_data.decode import decode_frames
 from sacrum_data.discover import FrameSourceKind, SubjectInputs, discover_subject
 from sacrum_data.errors import SacrumDataError
-from sacrum_data.pipeline import IngestConfig, _read_track, _sweep_config, _synchronise
+from sacrum_data.pipeline import IngestConfig, clock_is_estimated, read_track, sweep_config, synchronise
 from sacrum_data.records import PoseCandidate
 from sacrum_data.sources.bags import open_recording
 from sacrum_data.sources.poses import find_pose_candidates
@@ -56,17 +56,16 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
     problems: list[str] = []
     found = Inspection(inputs, topics, candidates, 0.0, video)
     try:
-        track = _read_track(inputs, config)
+        track = read_track(inputs, config)
         duration = (track.timestamp_ns[-1] - track.timestamp_ns[0]) * 1e-9
-        layout = find_sweeps(track, _sweep_config(inputs, config))
+        layout = find_sweeps(track, sweep_config(inputs, config))
         sweeps = tuple(
             f"row {s.row}: {s.length_mm:.0f} mm, lateral {s.lateral_mm:.0f} mm, "
             f"{(s.end_ns - s.start_ns) * 1e-9:.1f} s{' (reversed)' if s.reversed_ else ''}"
             for s in layout.sweeps
         )
-        estimated = inputs.timestamps is None and inputs.session.video_start_ns is None
-        decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=estimated)
-        sync = _synchronise(inputs, decoded, layout, config)
+        decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=clock_is_estimated(inputs))
+        sync = synchronise(inputs, decoded, layout, config)
     except SacrumDataError as error:
         problems.append(str(error))
         return Inspection(**{**found.__dict__, "problems": tuple(problems)})

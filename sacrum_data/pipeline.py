@@ -7,7 +7,7 @@ import hashlib
 import logging
 import os
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -129,26 +129,28 @@ class IngestResult:
     reports: tuple[SubjectReport, ...]
     skipped: tuple[str, ...] = ()
     labels_dropped: tuple[str, ...] = ()
-    notes: tuple[str, ...] = field(default=())
 
 
 def ingest_subject(
-    folder: Path, config: IngestConfig, progress: Callable[[int, int], None] | None = None
+    folder: Path,
+    config: IngestConfig,
+    progress: Callable[[int, int], None] | None = None,
+    sources: tuple[SourceFile, ...] | None = None,
 ) -> SubjectOutcome:
     """Turn one subject folder into its grid: poses, sweeps, frames, clock, bins.
+
+    `sources` are the folder's input files with their hashes, when the caller has them already.
 
     Raises:
         SacrumDataError: any problem with the recordings, naming the file and what to do.
     """
     inputs = discover_subject(folder)
-    track = _read_track(inputs, config)
+    track = read_track(inputs, config)
     layout = _find_layout(inputs, track, config)
     # A bad sidecar is reported before the long decode, not after it.
     stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
-    estimated = inputs.timestamps is None and inputs.frame_kind == FrameSourceKind.VIDEO
-    estimated &= inputs.session.video_start_ns is None
-    decoded = decode_frames(inputs, config.frame_size_hw, progress, measure_shift=estimated)
-    sync = _synchronise(inputs, decoded, layout, config, stamps)
+    decoded = decode_frames(inputs, config.frame_size_hw, progress, measure_shift=clock_is_estimated(inputs))
+    sync = synchronise(inputs, decoded, layout, config, stamps)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = _check_pose_coverage(inputs, track, sync, valid, config)
     grid_config = GridConfig(config.cols, config.frames_per_bin, config.sampling, config.allow_repeat)
@@ -174,11 +176,11 @@ def ingest_subject(
         pose_start_ns=int(track.timestamp_ns[0]),
         notes=tuple(track.notes) + layout.notes + sync.notes,
     )
-    grid = _subject_grid(inputs, config, decoded, sync, position, quat, placement, selection, report)
+    grid = _subject_grid(inputs, config, decoded, sync, position, quat, placement, selection, report, sources)
     return SubjectOutcome(grid, report)
 
 
-def _read_track(inputs: SubjectInputs, config: IngestConfig) -> PoseTrack:
+def read_track(inputs: SubjectInputs, config: IngestConfig) -> PoseTrack:
     topic = config.pose_topic or inputs.session.pose_topic
     frames = config.pose_frames or inputs.session.pose_frames
     with open_recording(inputs.poses) as bag:
@@ -187,16 +189,22 @@ def _read_track(inputs: SubjectInputs, config: IngestConfig) -> PoseTrack:
         return read_pose_track(bag, chosen)
 
 
+def clock_is_estimated(inputs: SubjectInputs) -> bool:
+    """Whether the frames' clock must be estimated from image motion (nothing recorded or given)."""
+    recorded = inputs.timestamps is not None or inputs.frame_kind != FrameSourceKind.VIDEO
+    return not recorded and inputs.session.video_start_ns is None
+
+
 def _find_layout(inputs: SubjectInputs, track: PoseTrack, config: IngestConfig) -> SweepLayout:
     """The sweeps of the track; an error names the recording and what was noted reading it (a cut file)."""
     try:
-        return find_sweeps(track, _sweep_config(inputs, config))
+        return find_sweeps(track, sweep_config(inputs, config))
     except SweepError as error:
         noted = f" Noted while reading it: {'; '.join(track.notes)}." if track.notes else ""
         raise SweepError(f"'{inputs.poses}' ({track.source.label}): {error}{noted}") from None
 
 
-def _sweep_config(inputs: SubjectInputs, config: IngestConfig) -> SweepConfig:
+def sweep_config(inputs: SubjectInputs, config: IngestConfig) -> SweepConfig:
     session = inputs.session
     return SweepConfig(
         expected=config.sweeps or session.sweeps or 11,
@@ -209,7 +217,7 @@ def _first(*values: bool | None) -> bool:
     return next((v for v in values if v is not None), False)
 
 
-def _synchronise(
+def synchronise(
     inputs: SubjectInputs,
     decoded: DecodedFrames,
     layout: SweepLayout,
@@ -298,6 +306,7 @@ def _subject_grid(
     placement: FramePlacement,
     selection: BinSelection,
     report: SubjectReport,
+    sources: tuple[SourceFile, ...] | None,
 ) -> SubjectGrid:
     """The subject's frames and table rows, as the dataset writer takes them."""
     rows, cols, k = selection.frame.shape
@@ -353,7 +362,7 @@ def _subject_grid(
         "flags": flags,
         "ingested_at": dt.datetime.now(dt.UTC),
     }
-    sources = tuple(_source_file(inputs.folder, p) for p in inputs.files)
+    sources = sources if sources is not None else subject_sources(inputs)
     parameters = {**config.parameters(), "pose_source": report.pose_source, "notes": list(report.notes)}
     return SubjectGrid(
         inputs.subject_id, frames, subject, bins, frame_rows, sources, source_hash(sources), parameters
@@ -385,20 +394,22 @@ def source_hash(sources: tuple[SourceFile, ...]) -> str:
     return digest.hexdigest()
 
 
-def subject_source_hash(folder: Path) -> str:
-    """The source hash of a subject folder as ingest would compute it (to skip unchanged subjects)."""
-    inputs = discover_subject(folder)
-    return source_hash(tuple(_source_file(folder, p) for p in inputs.files))
+def subject_sources(inputs: SubjectInputs) -> tuple[SourceFile, ...]:
+    """Every input file of a subject with its hash and size, paths relative to the subject folder."""
+    return tuple(_source_file(inputs.folder, p) for p in inputs.files)
 
 
 @dataclass(frozen=True)
 class _IngestTask:
-    """Ingest of one subject folder, as a picklable task for `run_parallel`."""
+    """Ingest of one subject folder (and its hashed sources, if known), as a task for `run_parallel`."""
 
     config: IngestConfig
 
-    def __call__(self, folder: Path, progress: Callable[[int, int], None] | None) -> SubjectOutcome:
-        return ingest_subject(folder, self.config, progress)
+    def __call__(
+        self, item: tuple[Path, tuple[SourceFile, ...] | None], progress: Callable[[int, int], None] | None
+    ) -> SubjectOutcome:
+        folder, sources = item
+        return ingest_subject(folder, self.config, progress, sources)
 
 
 def ingest_raw(
@@ -416,11 +427,13 @@ def ingest_raw(
     """
     folders = find_subject_folders(raw)
     known = existing_source_hashes(out)
-    todo = [f for f in folders if force or known.get(f.name) != subject_source_hash(f)]
+    # Hashed once here to skip unchanged subjects; the workers reuse the hashes (none with --force).
+    hashed = {f: None if force else subject_sources(discover_subject(f)) for f in folders}
+    todo = [f for f, s in hashed.items() if s is None or known.get(f.name) != source_hash(s)]
     skipped = tuple(f.name for f in folders if f not in todo)
     outcomes = run_parallel(
         _IngestTask(config),
-        todo,
+        [(f, hashed[f]) for f in todo],
         [f.name for f in todo],
         jobs=jobs or os.cpu_count() or 1,
         on_progress=on_progress,
