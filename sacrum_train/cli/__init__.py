@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated
 
 import typer
 
+from sacrum_data.cli._common import state
 from sacrum_train import __version__
+from sacrum_train.cli import commands
 
 app = typer.Typer(
     name="sacrum-train",
@@ -29,6 +32,9 @@ def device() -> None:
     )
 
 
+commands.register(app)
+
+
 def _show_version(value: bool) -> None:
     if value:
         typer.echo(f"sacrum-train {__version__}")
@@ -37,12 +43,17 @@ def _show_version(value: bool) -> None:
 
 @app.callback()
 def root(
+    debug: Annotated[bool, typer.Option("--debug", help="Show the full traceback of errors.")] = False,
     version: Annotated[
         bool,
         typer.Option("--version", callback=_show_version, is_eager=True, help="Print the version and exit."),
     ] = False,
 ) -> None:
     """Train and evaluate the sacrum navigation agents of Hase et al. (2020) on a grid dataset."""
+    state.debug = debug
+    logging.basicConfig(
+        level=logging.DEBUG if debug else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
 
 
 def main() -> None:

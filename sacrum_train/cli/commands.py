@@ -1,0 +1,260 @@
+"""The training, evaluation and benchmark commands: options in, one library call, the result out."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from sacrum_train.config import (
+    AgentKind,
+    DQNConfig,
+    SupervisedConfig,
+    build_config,
+    describe_config,
+    variant_defaults,
+)
+
+Grids = Annotated[Path, typer.Argument(help="A labelled, split grid dataset folder.", show_default=False)]
+Out = Annotated[Path, typer.Option("--out", "-o", help="The run folder to write.", show_default=False)]
+Steps = Annotated[int | None, typer.Option(help="Training length (DQN: env steps; classifiers: updates).")]
+Seed = Annotated[int | None, typer.Option(help="Seed of every random draw.")]
+Device = Annotated[str | None, typer.Option(help="auto, cpu or cuda.")]
+ImageSize = Annotated[str | None, typer.Option(help="Training frame size HxW, e.g. 64x64 (paper: 272x258).")]
+BackboneOpt = Annotated[str | None, typer.Option("--backbone", help="small or resnet18.")]
+ConfigFile = Annotated[
+    Path | None, typer.Option("--config", help="YAML or JSON file of hyperparameters (keys as listed below).")
+]
+Force = Annotated[bool, typer.Option("--force", help="Replace a run already in --out.")]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")]
+
+
+def _progress(quiet: bool) -> Any:
+    if quiet:
+        return None
+
+    def show(step: int, total: int, row: dict[str, float]) -> None:
+        shown = [f"{step}/{total}"]
+        for key, label in (
+            ("val/reachability_median", "val reach (median)"),
+            ("val/correctness_mean", "correctness"),
+            ("val/balanced_accuracy", "val balanced acc"),
+            ("val/precision", "precision"),
+            ("val/recall", "recall"),
+            ("train/epsilon", "eps"),
+        ):
+            if key in row:
+                shown.append(f"{label} {float(row[key]):.3f}")
+        shown.append(f"{float(row.get('wall_s', 0)):.0f} s")
+        typer.echo("  " + ", ".join(shown), err=True)
+
+    return show
+
+
+def _overrides(
+    steps: int | None, seed: int | None, device: str | None, image: str | None, backbone: str | None
+) -> dict[str, Any]:
+    return {"steps": steps, "seed": seed, "device": device, "image_size": image, "backbone": backbone}
+
+
+def _summary(document: dict[str, Any]) -> str:
+    keys = (
+        "reachability_mean",
+        "reachability_median",
+        "correctness_mean",
+        "correctness_median",
+        "static_correctness_mean",
+        "oracle_reachability_mean",
+    )
+    summary = document.get("summary", {})
+    parts = [
+        f"{k} {float(summary.get(k, document.get(k))):.3f}" for k in keys if k in summary or k in document
+    ]
+    classifier = document.get("classifier") or {}
+    parts += [f"{k.split('/')[-1]} {v:.3f}" for k, v in classifier.items() if isinstance(v, float)]
+    return ", ".join(parts)
+
+
+def classifier(
+    grids: Grids,
+    out: Out,
+    steps: Steps = None,
+    seed: Seed = None,
+    device: Device = None,
+    image_size: ImageSize = None,
+    backbone: BackboneOpt = None,
+    config: ConfigFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Train the stop classifier (sacrum or not, one frame), with sacrum oversampling and augmentation."""
+    from sacrum_data.cli._common import reporting_errors
+    from sacrum_train import workflow
+
+    with reporting_errors():
+        resolved = build_config(
+            SupervisedConfig,
+            SupervisedConfig(),
+            config,
+            _overrides(steps, seed, device, image_size, backbone),
+        )
+        run = workflow.train_classifier(
+            grids, out, resolved, stop=True, force=force, progress=_progress(quiet)
+        )
+    typer.echo(f"stop classifier in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
+
+
+def cnn(
+    grids: Grids,
+    out: Out,
+    steps: Steps = None,
+    seed: Seed = None,
+    device: Device = None,
+    image_size: ImageSize = None,
+    backbone: BackboneOpt = None,
+    config: ConfigFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Train the supervised CNN baseline: the correct action(s) of each frame, minimum cross-entropy."""
+    from sacrum_data.cli._common import reporting_errors
+    from sacrum_train import workflow
+
+    with reporting_errors():
+        resolved = build_config(
+            SupervisedConfig,
+            SupervisedConfig(),
+            config,
+            _overrides(steps, seed, device, image_size, backbone),
+        )
+        run = workflow.train_classifier(
+            grids, out, resolved, stop=False, force=force, progress=_progress(quiet)
+        )
+    typer.echo(f"CNN baseline in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
+
+
+def _read_eval(run: Path, split: str) -> dict[str, Any]:
+    import json
+
+    document: dict[str, Any] = json.loads(
+        (run / "eval" / split / "evaluation.json").read_text(encoding="utf-8")
+    )
+    return document
+
+
+def _dqn_command(kind: AgentKind) -> Any:
+    def command(
+        grids: Grids,
+        out: Out,
+        steps: Steps = None,
+        seed: Seed = None,
+        device: Device = None,
+        image_size: ImageSize = None,
+        backbone: BackboneOpt = None,
+        config: ConfigFile = None,
+        stop_classifier: Annotated[
+            Path | None, typer.Option(help="MS-DQN: a stop classifier run (else one is trained first).")
+        ] = None,
+        resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out.")] = False,
+        force: Force = False,
+        quiet: Quiet = False,
+    ) -> None:
+        from sacrum_data.cli._common import reporting_errors
+        from sacrum_train import workflow
+
+        with reporting_errors():
+            base = variant_defaults(kind)
+            if resume:
+                base = workflow.resumed_config(out, kind)
+            resolved = build_config(
+                DQNConfig, base, config, _overrides(steps, seed, device, image_size, backbone)
+            )
+            run = workflow.train_dqn_agent(
+                kind,
+                grids,
+                out,
+                resolved,
+                stop_classifier=stop_classifier,
+                resume=resume,
+                force=force,
+                progress=_progress(quiet),
+            )
+        typer.echo(f"{kind.value} in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
+
+    command.__doc__ = {
+        AgentKind.V_DQN: "Train V-DQN: double DQN, dueling, prioritized replay; one frame, 5 actions.",
+        AgentKind.M_DQN: "Train M-DQN: V-DQN with 3 frames (current + 2) and the previous 5 actions.",
+        AgentKind.MS_DQN: "Train MS-DQN: M-DQN with 4 actions; the stop classifier decides when to stop.",
+    }[kind]
+    return command
+
+
+def evaluate(
+    run: Annotated[Path, typer.Argument(help="A run folder.", show_default=False)],
+    grids: Grids,
+    split: Annotated[str, typer.Option(help="train, val or test.")] = "test",
+    seed: Annotated[int, typer.Option(help="Seed of the frame draws (same seed, same runs).")] = 0,
+) -> None:
+    """Score a run's selected agent with the paper's protocol (165 starts per subject, 20 actions)."""
+    from sacrum_data.cli._common import reporting_errors
+    from sacrum_train import workflow
+
+    with reporting_errors():
+        document = workflow.evaluate_run(run, grids, split, seed)
+    typer.echo(f"{run} on {split}: {_summary(document)}; files in {run / 'eval' / split}")
+
+
+def benchmark(
+    grids: Grids,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the runs and the table.")],
+    steps: Annotated[
+        int | None, typer.Option(help="DQN env steps per agent (default: the DQN default).")
+    ] = None,
+    classifier_steps: Annotated[int | None, typer.Option(help="Classifier / CNN updates.")] = None,
+    seeds: Annotated[str, typer.Option(help="Seeds, comma-separated (each trains every agent).")] = "0",
+    device: Device = None,
+    image_size: ImageSize = None,
+    backbone: BackboneOpt = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Train and score all four agents of Table I with one budget and seed set; print the table beside the
+    paper's (also written as Markdown and JSON in --out)."""
+    from sacrum_data.cli._common import reporting_errors
+    from sacrum_train import benchmark as bench
+
+    with reporting_errors():
+        overrides = {"device": device, "image_size": image_size, "backbone": backbone}
+        table = bench.run_benchmark(
+            grids,
+            out,
+            dqn=build_config(DQNConfig, DQNConfig(), None, {**overrides, "steps": steps}),
+            supervised=build_config(
+                SupervisedConfig, SupervisedConfig(), None, {**overrides, "steps": classifier_steps}
+            ),
+            seeds=[int(s) for s in seeds.split(",") if s.strip()],
+            force=force,
+            progress=_progress(quiet),
+        )
+    typer.echo(table)
+
+
+def epilog(kind: type[Any], base: Any) -> str:
+    """The hyperparameter list shown under --help."""
+    lines = describe_config(kind, base).splitlines()
+    return "Hyperparameters (set in --config):\n\n" + "\n\n".join(lines)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the commands to the sacrum-train app."""
+    app.command("classifier", no_args_is_help=True, epilog=epilog(SupervisedConfig, SupervisedConfig()))(
+        classifier
+    )
+    app.command("cnn", no_args_is_help=True, epilog=epilog(SupervisedConfig, SupervisedConfig()))(cnn)
+    for kind in (AgentKind.V_DQN, AgentKind.M_DQN, AgentKind.MS_DQN):
+        app.command(kind.value, no_args_is_help=True, epilog=epilog(DQNConfig, variant_defaults(kind)))(
+            _dqn_command(kind)
+        )
+    app.command("evaluate", no_args_is_help=True)(evaluate)
+    app.command("benchmark", no_args_is_help=True)(benchmark)

@@ -1,0 +1,206 @@
+"""The hyperparameters of every trainer, with their defaults and where each default comes from.
+
+Precedence: command line > a config file (`--config`, YAML or JSON with these keys) > these defaults.
+Defaults follow the paper or the authors' code except where a CPU needs otherwise; each says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, TypeVar
+
+from sacrum_train.errors import TrainConfigError
+
+
+class AgentKind(StrEnum):
+    """What a run trains."""
+
+    CLASSIFIER = "classifier"
+    CNN = "cnn"
+    V_DQN = "v-dqn"
+    M_DQN = "m-dqn"
+    MS_DQN = "ms-dqn"
+
+
+def _doc(text: str, default: Any) -> Any:
+    return field(default=default, metadata={"help": text})
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """What every network shares."""
+
+    image_size: tuple[int, int] = _doc("Training frame size (height, width); the paper: 272 x 258.", (64, 64))
+    backbone: str = _doc("small (compact CNN, CPU) or resnet18 (the paper's, without batch-norm).", "small")
+    seed: int = _doc("Seed of every random draw (same seed, same curve on CPU).", 0)
+    device: str = _doc("auto (CUDA when present), cpu or cuda.", "auto")
+    threads: int = _doc("CPU threads for torch (0: torch's default).", 0)
+
+
+@dataclass(frozen=True)
+class DQNConfig(NetConfig):
+    """V-, M- and MS-DQN: double DQN with dueling heads and prioritized replay (PAPER.md)."""
+
+    steps: int = _doc("Environment steps of training (authors: 200,000).", 200_000)
+    n_envs: int = _doc("Episodes stepped together (authors: 1).", 8)
+    lr: float = _doc("Adam learning rate (authors: 1e-3).", 5e-4)
+    gamma: float = _doc("Discount (authors: 0.99).", 0.99)
+    batch_size: int = _doc("Transitions per update (authors: 64).", 64)
+    buffer_size: int = _doc(
+        "Replay capacity, transitions (authors: 5,000; references cost ~30 B each).", 50_000
+    )
+    train_freq: int = _doc("Environment steps per gradient update (authors: 1; 4 on a CPU).", 4)
+    learning_starts: int = _doc("Environment steps before the first update (authors: 1,000).", 1_000)
+    target_update: int = _doc("Environment steps between target network copies (authors: 500).", 500)
+    exploration_fraction: float = _doc("Share of training over which epsilon falls (paper: 1/3).", 1 / 3)
+    eps_start: float = _doc("Initial epsilon.", 1.0)
+    eps_final: float = _doc("Final epsilon (paper: 0.02).", 0.02)
+    per_alpha: float = _doc("Prioritized replay exponent (authors: 0.6; 0 = uniform).", 0.6)
+    per_beta: float = _doc("Initial importance-sampling exponent, annealed to 1 (authors: 0.4).", 0.4)
+    per_eps: float = _doc("Added to |TD error| for priorities (authors: 1e-6).", 1e-6)
+    max_grad_norm: float = _doc("Gradient norm clip (SB3's default 10).", 10.0)
+    frame_history: int = _doc("Frames per observation (V-DQN 1; M-/MS-DQN 3: current + 2).", 1)
+    action_memory: int = _doc("Previous actions fed to the advantage stream (V-DQN 0; M-/MS-DQN 5).", 0)
+    n_actions: int = _doc("5 with stop (V-, M-DQN), 4 without (MS-DQN).", 5)
+    max_steps: int = _doc("Steps per training episode (paper: 50).", 50)
+    time_limit_terminal: bool = _doc(
+        "Treat the step limit as terminal (authors' code) not truncation.", False
+    )
+    end_on_incorrect_stop: bool = _doc("End an episode on a wrong stop (paper; the authors' code: no).", True)
+    eval_every: int = _doc("Environment steps between validation evaluations (model selection).", 10_000)
+    eval_actions: int = _doc("Actions per evaluation run (paper: 20).", 20)
+    stop_threshold: float = _doc("MS-DQN: stop when the classifier's sacrum probability exceeds it.", 0.5)
+
+
+@dataclass(frozen=True)
+class SupervisedConfig(NetConfig):
+    """The stop classifier and the supervised CNN baseline: one frame in, a class out."""
+
+    steps: int = _doc("Gradient updates.", 4_000)
+    batch_size: int = _doc("Frames per update.", 64)
+    lr: float = _doc("Adam learning rate (authors' classifier: 1e-5 for ResNet18, 50 epochs).", 1e-3)
+    weight_decay: float = _doc("Adam weight decay.", 0.0)
+    positive_fraction: float = _doc("Classifier: share of sacrum frames per batch (oversampling).", 0.5)
+    rotation_deg: float = _doc("Augmentation: random rotation up to this angle (authors: 5).", 5.0)
+    crop_scale: float = _doc(
+        "Augmentation: random resized crop keeping at least this share of the side.", 0.85
+    )
+    eval_every: int = _doc("Updates between validation evaluations (model selection).", 250)
+    eval_actions: int = _doc("CNN baseline: actions per evaluation run (paper: 20).", 20)
+
+
+C = TypeVar("C", bound=NetConfig)
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """Keys and values of a YAML or JSON config file.
+
+    Raises:
+        TrainConfigError: unreadable, or not a mapping.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise TrainConfigError(f"Cannot read config file '{path}': {exc}") from exc
+    try:
+        if path.suffix == ".json":
+            values = json.loads(text)
+        else:
+            import yaml
+
+            values = yaml.safe_load(text)
+    except ValueError as exc:
+        raise TrainConfigError(f"Config file '{path}' is not valid: {exc}") from exc
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise TrainConfigError(f"Config file '{path}' must hold a mapping of option: value.")
+    return values
+
+
+def _coerce(name: str, value: Any, default: Any, source: str) -> Any:
+    if isinstance(default, tuple):
+        if isinstance(value, str):
+            value = value.lower().replace("x", ",").split(",")
+        if not isinstance(value, list | tuple) or len(value) != len(default):
+            raise TrainConfigError(
+                f"{source}: '{name}' must be {len(default)} numbers, e.g. 64x64; got {value!r}"
+            )
+        return tuple(int(v) for v in value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise TrainConfigError(f"{source}: '{name}' must be true or false; got {value!r}")
+        return value
+    try:
+        return type(default)(value)
+    except (TypeError, ValueError):
+        raise TrainConfigError(
+            f"{source}: '{name}' must be a {type(default).__name__}; got {value!r}"
+        ) from None
+
+
+def build_config(kind: type[C], base: C, file: Path | None, overrides: dict[str, Any]) -> C:
+    """Defaults, then the config file, then the command line's options (None = not given).
+
+    Raises:
+        TrainConfigError: an unknown key (the near one suggested) or a value of the wrong type.
+    """
+    import difflib
+
+    names = {f.name: f for f in dataclasses.fields(kind)}
+    values: dict[str, Any] = {}
+    layers = [(f"config file '{file}'", read_config_file(file))] if file is not None else []
+    layers.append(("command line", {k: v for k, v in overrides.items() if v is not None}))
+    for source, layer in layers:
+        for key, value in layer.items():
+            name = str(key).replace("-", "_")
+            if name not in names:
+                near = difflib.get_close_matches(name, names, n=1)
+                hint = f"; did you mean '{near[0]}'?" if near else f"; keys: {sorted(names)}"
+                raise TrainConfigError(f"{source}: unknown option '{key}'{hint}")
+            values[name] = _coerce(name, value, getattr(base, name), source)
+    return dataclasses.replace(base, **values)
+
+
+def describe_config(kind: type[Any], base: Any) -> str:
+    """One line per hyperparameter: name, default, what it is (for --help)."""
+    lines = []
+    for f in dataclasses.fields(kind):
+        value = getattr(base, f.name)
+        shown = "x".join(map(str, value)) if isinstance(value, tuple) else value
+        lines.append(f"{f.name} = {shown}: {f.metadata.get('help', '')}")
+    return "\n".join(lines)
+
+
+def variant_defaults(kind: AgentKind) -> DQNConfig:
+    """The DQN defaults of one variant (PAPER.md, "Agents")."""
+    if kind is AgentKind.V_DQN:
+        return DQNConfig()
+    if kind is AgentKind.M_DQN:
+        return DQNConfig(frame_history=3, action_memory=5)
+    if kind is AgentKind.MS_DQN:
+        return DQNConfig(frame_history=3, action_memory=5, n_actions=4)
+    raise TrainConfigError(f"{kind} is not a DQN variant")
+
+
+def resolve_device(name: str) -> str:
+    """'auto' -> 'cuda' when available, else 'cpu'; 'cuda' without CUDA is an error.
+
+    Raises:
+        TrainConfigError: cuda asked for but not available, or an unknown name.
+    """
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TrainConfigError(
+            "--device cuda was asked for, but torch sees no CUDA device (sacrum-train device)."
+        )
+    if name not in ("cpu", "cuda") and not name.startswith("cuda:"):
+        raise TrainConfigError(f"Unknown device '{name}': use auto, cpu or cuda.")
+    return name

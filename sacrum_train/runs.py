@@ -1,0 +1,267 @@
+"""Run folders: the resolved config, provenance, metrics over time, checkpoints and resuming.
+
+```
+RUN/
+  run.json             kind, resolved config, seed, dataset (root, version), code and torch versions, device
+  metrics.csv          one row per evaluation during training (train/... and val/... keys)
+  checkpoints/last.pt  everything needed to resume (model, optimiser, replay, generators, counters)
+  checkpoints/best.pt  the model with the best median validation reachability (or classifier score)
+  eval/<split>/        evaluation.json, per_subject.csv, runs.csv and the pictures
+  tensorboard/         the same metrics, when the tensorboard package is installed
+```
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import os
+import subprocess
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sacrum_train.data import GridData
+from sacrum_train.errors import CheckpointError
+
+logger = logging.getLogger(__name__)
+
+RUN_FILE = "run.json"
+METRICS_FILE = "metrics.csv"
+
+
+def code_version() -> dict[str, str]:
+    """The package version and, when the code is a git checkout, its commit (and whether it was edited)."""
+    from sacrum_train import __version__
+
+    version = {"sacrum_nav": __version__, "torch": torch.__version__}
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return version
+    version["git_commit"] = commit + ("+edited" if dirty else "")
+    return version
+
+
+def config_dict(config: Any) -> dict[str, Any]:
+    """A (nested) config dataclass as plain JSON values."""
+    return json.loads(json.dumps(dataclasses.asdict(config), default=str))  # type: ignore[no-any-return]
+
+
+class RunFolder:
+    """One training run's folder; `create` a new one or `open` an existing one to resume or evaluate."""
+
+    def __init__(self, path: Path, info: dict[str, Any]) -> None:
+        """Use `create` or `open`."""
+        self.path = path
+        self.info = info
+        self._writer: Any = None
+        self._tensorboard: Any = None
+
+    @classmethod
+    def create(
+        cls, path: Path | str, kind: str, config: Any, data: GridData, device: str, *, force: bool = False
+    ) -> RunFolder:
+        """A new run folder holding run.json.
+
+        Raises:
+            CheckpointError: the folder already holds a run (and not force).
+        """
+        path = Path(path)
+        if (path / RUN_FILE).exists() and not force:
+            raise CheckpointError(
+                f"'{path}' already holds a run. Pass --resume to continue it, --force to start over, or "
+                "choose another --out."
+            )
+        path.mkdir(parents=True, exist_ok=True)
+        for stale in (
+            path / METRICS_FILE,
+            path / "checkpoints" / "last.pt",
+            path / "checkpoints" / "best.pt",
+        ):
+            stale.unlink(missing_ok=True)
+        info = {
+            "kind": kind,
+            "config": config_dict(config),
+            "dataset": {
+                "root": data.dataset_root,
+                "version": data.dataset_version,
+                "subjects": list(data.subject_ids),
+                "splits": {k: [data.subject_ids[i] for i in v] for k, v in data.splits.items()},
+                "image_size": list(data.image_size),
+            },
+            "code": code_version(),
+            "device": device,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+        (path / RUN_FILE).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+        return cls(path, info)
+
+    @classmethod
+    def open(cls, path: Path | str) -> RunFolder:
+        """An existing run.
+
+        Raises:
+            CheckpointError: no run there, or run.json unreadable.
+        """
+        path = Path(path)
+        file = path / RUN_FILE
+        if not file.is_file():
+            raise CheckpointError(f"'{path}' is not a sacrum-train run folder: it has no {RUN_FILE}.")
+        try:
+            info = json.loads(file.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise CheckpointError(f"Cannot read '{file}': {exc}") from exc
+        if not isinstance(info, dict) or "kind" not in info or "config" not in info:
+            raise CheckpointError(f"'{file}' is not a run description (no kind or config).")
+        return cls(path, info)
+
+    @property
+    def kind(self) -> str:
+        """classifier, cnn, v-dqn, m-dqn or ms-dqn."""
+        return str(self.info["kind"])
+
+    def checkpoint_path(self, name: str) -> Path:
+        """checkpoints/<name>.pt."""
+        return self.path / "checkpoints" / f"{name}.pt"
+
+    def eval_dir(self, split: str) -> Path:
+        """eval/<split>/, created."""
+        folder = self.path / "eval" / split
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
+
+    def log_metrics(self, row: Mapping[str, float | int]) -> None:
+        """Append one row to metrics.csv (columns fixed by the first row) and to TensorBoard if present."""
+        file = self.path / METRICS_FILE
+        new = not file.exists()
+        if new:
+            columns = list(row)
+        else:
+            with file.open(encoding="utf-8") as stream:
+                columns = next(csv.reader(stream))
+        with file.open("a", newline="", encoding="utf-8") as stream:
+            writer = csv.DictWriter(stream, fieldnames=columns, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        board = self._board()
+        if board is not None:
+            step = int(row.get("step", 0))
+            for key, value in row.items():
+                if key != "step":
+                    board.add_scalar(key, float(value), step)
+            board.flush()
+
+    def truncate_metrics(self, step: int) -> None:
+        """Drop metric rows after `step` (a resumed run repeats them from its last checkpoint)."""
+        file = self.path / METRICS_FILE
+        if not file.exists():
+            return
+        with file.open(encoding="utf-8") as stream:
+            rows = list(csv.reader(stream))
+        keep = [rows[0]] + [r for r in rows[1:] if int(float(r[0])) <= step]
+        with file.open("w", newline="", encoding="utf-8") as stream:
+            csv.writer(stream).writerows(keep)
+
+    def _board(self) -> Any:
+        if self._tensorboard is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                self._tensorboard = False
+            else:
+                self._tensorboard = SummaryWriter(str(self.path / "tensorboard"))
+        return self._tensorboard or None
+
+    def save_checkpoint(self, name: str, state: dict[str, Any]) -> Path:
+        """Write checkpoints/<name>.pt atomically (a temporary file, then a rename)."""
+        path = self.checkpoint_path(name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_suffix(".pt.partial")
+        torch.save({"kind": self.kind, **state}, partial)
+        os.replace(partial, path)
+        return path
+
+    def load_checkpoint(self, name: str, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+        """Read checkpoints/<name>.pt with weights_only loading (no code runs from the file).
+
+        Raises:
+            CheckpointError: missing or unreadable.
+        """
+        return load_checkpoint_file(self.checkpoint_path(name), map_location)
+
+
+def load_checkpoint_file(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """A checkpoint file, safely loaded.
+
+    Raises:
+        CheckpointError: missing or unreadable.
+    """
+    if not path.is_file():
+        raise CheckpointError(f"No checkpoint '{path}'.")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except (OSError, RuntimeError, ValueError, EOFError) as exc:
+        raise CheckpointError(f"Cannot read checkpoint '{path}': {exc}") from exc
+    if not isinstance(state, dict):
+        raise CheckpointError(f"'{path}' is not a sacrum-train checkpoint.")
+    return state
+
+
+def load_model_state(model: torch.nn.Module, state: Mapping[str, Any], source: Path | str) -> None:
+    """Load weights into a model, turning a mismatch into a one-line error naming the checkpoint.
+
+    Raises:
+        CheckpointError: keys or shapes differ (another backbone, image size, history or action count).
+    """
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()
+        detail = "; ".join(line.strip() for line in first[1:3]) or first[0]
+        raise CheckpointError(
+            f"The checkpoint '{source}' does not fit this model ({detail}). It was trained with other "
+            "settings (backbone, image size, frame history or actions): use the run's own config."
+        ) from None
+
+
+def check_run_fits(run: RunFolder, data: GridData) -> None:
+    """Refuse to use a run on data of another image size; warn when the dataset version differs.
+
+    Raises:
+        CheckpointError: the run was trained at another image size.
+    """
+    trained = tuple(run.info.get("dataset", {}).get("image_size", ()))
+    if trained and trained != data.image_size:
+        raise CheckpointError(
+            f"The run '{run.path}' was trained on {trained[0]}x{trained[1]} frames; this data is "
+            f"{data.image_size[0]}x{data.image_size[1]}. Use --image-size {trained[0]}x{trained[1]}."
+        )
+    version = run.info.get("dataset", {}).get("version")
+    if version and data.dataset_version and version != data.dataset_version:
+        logger.warning(
+            "run %s was trained on dataset version %s; evaluating on %s",
+            run.path,
+            str(version)[:12],
+            data.dataset_version[:12],
+        )
