@@ -84,6 +84,11 @@ def run_benchmark(
     return table
 
 
+def _number(value: Any) -> float:
+    """A figure of evaluation.json, where NaN is stored as null."""
+    return float("nan") if value is None else float(value)
+
+
 def _cell(values: list[float]) -> str:
     if not values:
         return "-"
@@ -108,9 +113,9 @@ def format_table(results: dict[str, list[dict[str, Any]]], seeds: Sequence[int])
         summary = [d.get("summary", {}) for d in docs]
         oracle = [float(d["oracle_reachability_mean"]) for d in docs if "oracle_reachability_mean" in d]
         lines.append(
-            f"| {NAMES[kind]} | {_cell([float(s['correctness_mean']) for s in summary])} "
-            f"| {_cell([float(s['reachability_mean']) for s in summary])} "
-            f"| {_cell([float(s['reachability_median']) for s in summary])} "
+            f"| {NAMES[kind]} | {_cell([_number(s['correctness_mean']) for s in summary])} "
+            f"| {_cell([_number(s['reachability_mean']) for s in summary])} "
+            f"| {_cell([_number(s['reachability_median']) for s in summary])} "
             f"| {_cell(static)} "
             f"| {_cell(oracle)} | {paper_correct:.2f}% | {paper_reach:.2f}% |"
         )

@@ -45,7 +45,7 @@ class NetConfig:
 class DQNConfig(NetConfig):
     """V-, M- and MS-DQN: double DQN with dueling heads and prioritized replay (PAPER.md)."""
 
-    steps: int = _doc("Environment steps of training (authors: 200,000).", 200_000)
+    steps: int = _doc("Environment steps of training (authors: 200,000; a CPU budget here).", 100_000)
     n_envs: int = _doc("Episodes stepped together (authors: 1).", 8)
     lr: float = _doc("Adam learning rate (authors: 1e-3).", 5e-4)
     gamma: float = _doc("Discount (authors: 0.99).", 0.99)
@@ -74,6 +74,7 @@ class DQNConfig(NetConfig):
     eval_every: int = _doc("Environment steps between validation evaluations (model selection).", 10_000)
     eval_actions: int = _doc("Actions per evaluation run (paper: 20).", 20)
     stop_threshold: float = _doc("MS-DQN: stop when the classifier's sacrum probability exceeds it.", 0.5)
+    augment_shift: int = _doc("Random shift of replayed frames, pixels (DrQ; 0: none; the authors: none).", 4)
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,8 @@ class SupervisedConfig(NetConfig):
     crop_scale: float = _doc(
         "Augmentation: random resized crop keeping at least this share of the side.", 0.85
     )
+    flip: bool = _doc("Augmentation: random left-right flip (authors: yes).", True)
+    intensity: float = _doc("Augmentation: random gain and gamma change up to this share (0: none).", 0.3)
     eval_every: int = _doc("Updates between validation evaluations (model selection).", 250)
     eval_actions: int = _doc("CNN baseline: actions per evaluation run (paper: 20).", 20)
 
@@ -106,15 +109,13 @@ def read_config_file(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise TrainConfigError(f"Cannot read config file '{path}': {exc}") from exc
-    try:
-        if path.suffix == ".json":
-            values = json.loads(text)
-        else:
-            import yaml
+    import yaml
 
-            values = yaml.safe_load(text)
-    except ValueError as exc:
-        raise TrainConfigError(f"Config file '{path}' is not valid: {exc}") from exc
+    try:
+        values = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (ValueError, yaml.YAMLError) as exc:
+        detail = " ".join(str(exc).split())  # YAML's messages span lines
+        raise TrainConfigError(f"Config file '{path}' is not valid: {detail}") from exc
     if values is None:
         return {}
     if not isinstance(values, dict):
@@ -124,17 +125,24 @@ def read_config_file(path: Path) -> dict[str, Any]:
 
 def _coerce(name: str, value: Any, default: Any, source: str) -> Any:
     if isinstance(default, tuple):
-        if isinstance(value, str):
-            value = value.lower().replace("x", ",").split(",")
-        if not isinstance(value, list | tuple) or len(value) != len(default):
+        parts = value.lower().replace("x", ",").split(",") if isinstance(value, str) else value
+        try:
+            if not isinstance(parts, list | tuple) or len(parts) != len(default):
+                raise ValueError
+            numbers = tuple(int(v) for v in parts)
+            if min(numbers) < 1:
+                raise ValueError
+            return numbers
+        except (TypeError, ValueError):
             raise TrainConfigError(
-                f"{source}: '{name}' must be {len(default)} numbers, e.g. 64x64; got {value!r}"
-            )
-        return tuple(int(v) for v in value)
+                f"{source}: '{name}' must be {len(default)} positive numbers, e.g. 64x64; got {value!r}"
+            ) from None
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise TrainConfigError(f"{source}: '{name}' must be true or false; got {value!r}")
         return value
+    if isinstance(default, int) and (isinstance(value, bool) or (isinstance(value, float) and value % 1)):
+        raise TrainConfigError(f"{source}: '{name}' must be a whole number; got {value!r}")
     try:
         return type(default)(value)
     except (TypeError, ValueError):

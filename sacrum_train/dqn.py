@@ -22,6 +22,7 @@ from sacrum_train.agents import Policy, greedy_policy, stop_first_policy
 from sacrum_train.config import DQNConfig
 from sacrum_train.data import GridData
 from sacrum_train.env import EnvConfig, Event, GridEnv, observe
+from sacrum_train.errors import CheckpointError, TrainConfigError
 from sacrum_train.evaluate import ObservationSpec, evaluate_policy
 from sacrum_train.models import DuelingQNetwork, FrameClassifier, make_backbone
 from sacrum_train.replay import PrioritizedReplay, Transition
@@ -72,7 +73,7 @@ def validation_policy(
     policy = greedy_policy(q_net)
     if config.n_actions == 4:
         if classifier is None:
-            raise ValueError("A 4-action agent needs a stop classifier to be evaluated.")
+            raise TrainConfigError("A 4-action agent needs a stop classifier to be evaluated.")
         return stop_first_policy(classifier, config.stop_threshold, policy)
     return policy
 
@@ -81,6 +82,26 @@ def epsilon_at(config: DQNConfig, step: int) -> float:
     """Linear decay from eps_start to eps_final over exploration_fraction of training."""
     span = max(1.0, config.exploration_fraction * config.steps)
     return config.eps_start + min(1.0, step / span) * (config.eps_final - config.eps_start)
+
+
+def shift_frames(frames: torch.Tensor, pixels: int) -> torch.Tensor:
+    """Each observation moved by a random whole-pixel shift of up to `pixels` (edges repeated), the same
+    for all its history frames: the augmentation of DrQ, against memorising each subject's speckle.
+
+    Args:
+        frames: uint8 [N, F, H, W].
+
+    Returns:
+        float32 [N, F, H, W] in [0, 1].
+    """
+    n, _, height, width = frames.shape
+    padded = functional.pad(frames.float() / 255, (pixels,) * 4, mode="replicate")
+    dy, dx = torch.randint(0, 2 * pixels + 1, (2, n), device=frames.device)
+    rows = (dy[:, None] + torch.arange(height, device=frames.device))[:, None, :, None]
+    cols = (dx[:, None] + torch.arange(width, device=frames.device))[:, None, None, :]
+    index = torch.arange(n, device=frames.device)[:, None, None, None]
+    channel = torch.arange(frames.shape[1], device=frames.device)[None, :, None, None]
+    return padded[index, channel, rows, cols]
 
 
 def _td_update(
@@ -102,11 +123,14 @@ def _td_update(
     now = observe(data, subject, bins[:, 1:], slots[:, 1:], actions[:, 1:], config.n_actions)
     after = observe(data, subject, bins[:, :f], slots[:, :f], actions[:, :m], config.n_actions)
     n = len(subject)
-    q_both = q_net(torch.cat([now.frames, after.frames]), torch.cat([now.actions, after.actions]))
+    frames = torch.cat([now.frames, after.frames])
+    if config.augment_shift > 0:
+        frames = shift_frames(frames, config.augment_shift)
+    q_both = q_net(frames, torch.cat([now.actions, after.actions]))
     q_taken = q_both[:n].gather(1, actions[:, :1])[:, 0]
     with torch.no_grad():
         best_next = q_both[n:].argmax(dim=1, keepdim=True)
-        q_next = target(after.frames, after.actions).gather(1, best_next)[:, 0]
+        q_next = target(frames[n:], after.actions).gather(1, best_next)[:, 0]
         reward = torch.from_numpy(batch.reward).to(device)
         alive = 1.0 - torch.from_numpy(batch.terminated.astype(np.float32)).to(device)
         y = reward + config.gamma * alive * q_next
@@ -117,7 +141,7 @@ def _td_update(
     loss.backward()  # type: ignore[no-untyped-call]
     torch.nn.utils.clip_grad_norm_(q_net.parameters(), config.max_grad_norm)
     optimizer.step()
-    return td.detach().abs().cpu().numpy(), float(loss), float(q_taken.detach().mean())
+    return td.detach().abs().cpu().numpy(), float(loss.detach()), float(q_taken.detach().mean())
 
 
 def _transition(result: Any) -> Transition:
@@ -186,6 +210,7 @@ def train_dqn(
     env = GridEnv(data, env_config(config), config.n_envs, data.subjects_in("train"), env_gen)
     data.subjects_in("val")
     q_net = build_q_network(config).to(device)
+    validation_policy(q_net, config, classifier)  # fails now, not after the first eval_every steps
     target = copy.deepcopy(q_net)
     optimizer = torch.optim.Adam(q_net.parameters(), lr=config.lr)
     replay = PrioritizedReplay(
@@ -195,12 +220,18 @@ def train_dqn(
         alpha=config.per_alpha,
         eps=config.per_eps,
     )
+    episode_return = torch.zeros(config.n_envs, device=device)
     step = updates = best_step = 0
     best = -1.0
     wall_before = 0.0
     if resume:
         state = run.load_checkpoint("last", device)
         load_model_state(q_net, state["model"], run.checkpoint_path("last"))
+        if len(state["env"]["steps"]) != config.n_envs:
+            raise CheckpointError(
+                f"The checkpoint '{run.checkpoint_path('last')}' was saved with n_envs "
+                f"{len(state['env']['steps'])}, not {config.n_envs}: resume with the run's own n_envs."
+            )
         target.load_state_dict(state["target"])
         optimizer.load_state_dict(state["optimizer"])
         replay.load_state_dict(
@@ -208,6 +239,7 @@ def train_dqn(
         )
         for name in ("subject", "bins", "slots", "actions", "steps"):
             setattr(env, name, state["env"][name].to(device))
+        episode_return = state["env"]["episode_return"].to(device)
         env_gen.set_state(state["env_generator"])
         act_gen.set_state(state["act_generator"])
         torch.set_rng_state(state["torch_rng"])
@@ -215,9 +247,9 @@ def train_dqn(
         step, updates, best_step = state["step"], state["updates"], state["best_step"]
         best, wall_before = state["best"], state["wall_s"]
         run.truncate_metrics(step)
+        run.update_config(config)
         logger.info("resumed %s at step %d", run.path, step)
     spec = observation_spec(config)
-    episode_return = torch.zeros(config.n_envs, device=device)
     stats = _Stats()
     started = time.perf_counter()
     next_eval = (step // config.eval_every + 1) * config.eval_every
@@ -296,7 +328,7 @@ def train_dqn(
                     "target": target.state_dict(),
                     "optimizer": optimizer.state_dict(),
                     "replay": {
-                        k: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
+                        k: torch.from_numpy(np.array(v, order="C")) if isinstance(v, np.ndarray) else v
                         for k, v in replay.state_dict().items()
                     },
                     "env": {
@@ -305,6 +337,7 @@ def train_dqn(
                         "slots": env.slots,
                         "actions": env.actions,
                         "steps": env.steps,
+                        "episode_return": episode_return,
                     },
                     "env_generator": env_gen.get_state(),
                     "act_generator": act_gen.get_state(),

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import logging
 import os
+import pickle
 import subprocess
 import time
 from collections.abc import Mapping
@@ -140,6 +141,11 @@ class RunFolder:
         """classifier, cnn, v-dqn, m-dqn or ms-dqn."""
         return str(self.info["kind"])
 
+    def update_config(self, config: Any) -> None:
+        """Record in run.json the config a resumed run goes on with (e.g. a longer --steps)."""
+        self.info["config"] = config_dict(config)
+        (self.path / RUN_FILE).write_text(json.dumps(self.info, indent=2) + "\n", encoding="utf-8")
+
     def checkpoint_path(self, name: str) -> Path:
         """checkpoints/<name>.pt."""
         return self.path / "checkpoints" / f"{name}.pt"
@@ -221,8 +227,11 @@ def load_checkpoint_file(path: Path, map_location: str | torch.device = "cpu") -
         raise CheckpointError(f"No checkpoint '{path}'.")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
-    except (OSError, RuntimeError, ValueError, EOFError) as exc:
-        raise CheckpointError(f"Cannot read checkpoint '{path}': {exc}") from exc
+    except (OSError, RuntimeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
+        detail = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        if isinstance(exc, pickle.UnpicklingError):  # torch's text suggests weights_only=False: not here
+            detail = "weights-only loading refused it (not tensors and plain values)"
+        raise CheckpointError(f"Cannot read checkpoint '{path}': {detail}") from exc
     if not isinstance(state, dict):
         raise CheckpointError(f"'{path}' is not a sacrum-train checkpoint.")
     return state

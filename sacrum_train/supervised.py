@@ -60,22 +60,45 @@ def min_cross_entropy(logits: torch.Tensor, correct: torch.Tensor) -> torch.Tens
 
 
 def augment(
-    frames: torch.Tensor, generator: torch.Generator, rotation_deg: float, crop_scale: float
+    frames: torch.Tensor,
+    generator: torch.Generator,
+    rotation_deg: float,
+    crop_scale: float,
+    flip: bool = False,
+    intensity: float = 0.0,
 ) -> torch.Tensor:
-    """Random rotation and resized crop of uint8 frames [N, 1, H, W]; returns float32 in [0, 1]."""
+    """Random rotation, resized crop, left-right flip and gain / gamma change of uint8 frames [N, 1, H, W].
+
+    Returns:
+        float32 [N, 1, H, W] in [0, 1].
+    """
     n = frames.shape[0]
     device = frames.device
-    angle = (torch.rand(n, generator=generator, device=device) * 2 - 1) * math.radians(rotation_deg)
-    scale = crop_scale + (1 - crop_scale) * torch.rand(n, generator=generator, device=device)
-    shift = (1 - scale)[:, None] * (torch.rand((n, 2), generator=generator, device=device) * 2 - 1)
+
+    def uniform(*shape: int) -> torch.Tensor:
+        return torch.rand(shape, generator=generator, device=device) * 2 - 1
+
+    angle = uniform(n) * math.radians(rotation_deg)
+    scale = crop_scale + (1 - crop_scale) * (uniform(n) + 1) / 2
+    shift = (1 - scale)[:, None] * uniform(n, 2)
+    mirror = torch.where(uniform(n) < 0, -1.0, 1.0) if flip else torch.ones(n, device=device)
     cos, sin = torch.cos(angle) * scale, torch.sin(angle) * scale
     theta = torch.stack(
-        [torch.stack([cos, -sin, shift[:, 0]], dim=1), torch.stack([sin, cos, shift[:, 1]], dim=1)], dim=1
+        [
+            torch.stack([cos * mirror, -sin, shift[:, 0]], dim=1),
+            torch.stack([sin * mirror, cos, shift[:, 1]], dim=1),
+        ],
+        dim=1,
     )
     grid = functional.affine_grid(theta, list(frames.shape), align_corners=False)
-    return functional.grid_sample(
+    out = functional.grid_sample(
         frames.float() / 255, grid, mode="bilinear", padding_mode="border", align_corners=False
     )
+    if intensity > 0:
+        gamma = torch.exp(uniform(n) * intensity)[:, None, None, None]
+        gain = (1 + uniform(n) * intensity)[:, None, None, None]
+        out = (out.clamp(min=0) ** gamma * gain).clamp(0, 1)
+    return out
 
 
 def _frames_of(data: GridData, split: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -186,7 +209,12 @@ def train_frame_classifier(
         model.train()
         subject, bin_id, slot = _sample(generator, pool, weights, config.batch_size)
         frames = augment(
-            data.frames[subject, bin_id, slot][:, None], generator, config.rotation_deg, config.crop_scale
+            data.frames[subject, bin_id, slot][:, None],
+            generator,
+            config.rotation_deg,
+            config.crop_scale,
+            config.flip,
+            config.intensity,
         )
         logits = model(frames)
         if stop:

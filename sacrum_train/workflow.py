@@ -225,7 +225,7 @@ def evaluate_run(
     four = agent.spec.n_actions == 4
     move_policy = greedy_policy(agent.q_net) if four and agent.q_net is not None else agent.policy
     static, greedy = static_correctness(move_policy, data, split, spec=agent.spec, goal_counts_correct=four)
-    per_subject = evaluation.per_subject.merge(static, on="subject", how="left")
+    per_subject = evaluation.per_subject.merge(static, on=["subject", "subject_index"], how="left")
     extra["static_correctness_mean"] = float(static["static_correctness"].mean())
     if four:
         oracle = evaluate_policy(move_policy, data, split, spec=agent.spec, seed=seed, stop="oracle")

@@ -68,9 +68,8 @@ def _summary(document: dict[str, Any]) -> str:
         "oracle_reachability_mean",
     )
     summary = document.get("summary", {})
-    parts = [
-        f"{k} {float(summary.get(k, document.get(k))):.3f}" for k in keys if k in summary or k in document
-    ]
+    values = {k: summary.get(k, document.get(k)) for k in keys if k in summary or k in document}
+    parts = [f"{k} {float('nan') if v is None else float(v):.3f}" for k, v in values.items()]  # None: NaN
     classifier = document.get("classifier") or {}
     parts += [f"{k.split('/')[-1]} {v:.3f}" for k, v in classifier.items() if isinstance(v, float)]
     return ", ".join(parts)
@@ -233,11 +232,22 @@ def benchmark(
             supervised=build_config(
                 SupervisedConfig, SupervisedConfig(), None, {**overrides, "steps": classifier_steps}
             ),
-            seeds=[int(s) for s in seeds.split(",") if s.strip()],
+            seeds=_seeds(seeds),
             force=force,
             progress=_progress(quiet),
         )
     typer.echo(table)
+
+
+def _seeds(text: str) -> list[int]:
+    from sacrum_train.errors import TrainConfigError
+
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise TrainConfigError(
+            f"--seeds must be whole numbers separated by commas, e.g. 0,1,2; got '{text}'"
+        ) from None
 
 
 def epilog(kind: type[Any], base: Any) -> str:
