@@ -38,7 +38,11 @@ class NetConfig:
     backbone: str = _doc("small (compact CNN, CPU) or resnet18 (the paper's, without batch-norm).", "small")
     seed: int = _doc("Seed of every random draw (same seed, same curve on CPU).", 0)
     device: str = _doc("auto (CUDA when present), cpu or cuda.", "auto")
-    threads: int = _doc("CPU threads for torch (0: torch's default).", 0)
+    threads: int = _doc(
+        "CPU threads for torch (0: torch's default). 1 by default: on a shared machine two threads can be "
+        "8x slower than one (rl-anchors).",
+        1,
+    )
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,9 @@ class DQNConfig(NetConfig):
     eval_every: int = _doc("Environment steps between validation evaluations (model selection).", 10_000)
     eval_actions: int = _doc("Actions per evaluation run (paper: 20).", 20)
     stop_threshold: float = _doc("MS-DQN: stop when the classifier's sacrum probability exceeds it.", 0.5)
+    tune_stop_threshold: bool = _doc(
+        "MS-DQN: after training, take the stop threshold with the best median validation reachability.", True
+    )
     augment_shift: int = _doc("Random shift of replayed frames, pixels (DrQ; 0: none; the authors: none).", 4)
 
 

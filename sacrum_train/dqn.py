@@ -94,14 +94,15 @@ def shift_frames(frames: torch.Tensor, pixels: int) -> torch.Tensor:
     Returns:
         float32 [N, F, H, W] in [0, 1].
     """
-    n, _, height, width = frames.shape
+    n, history, height, width = frames.shape
     padded = functional.pad(frames.float() / 255, (pixels,) * 4, mode="replicate")
     dy, dx = torch.randint(0, 2 * pixels + 1, (2, n), device=frames.device)
-    rows = (dy[:, None] + torch.arange(height, device=frames.device))[:, None, :, None]
-    cols = (dx[:, None] + torch.arange(width, device=frames.device))[:, None, None, :]
-    index = torch.arange(n, device=frames.device)[:, None, None, None]
-    channel = torch.arange(frames.shape[1], device=frames.device)[None, :, None, None]
-    return padded[index, channel, rows, cols]
+    stride = width + 2 * pixels
+    rows = torch.arange(height, device=frames.device)[:, None] * stride
+    offsets = (rows + torch.arange(width, device=frames.device)).reshape(-1)
+    index = (dy * stride + dx)[:, None] + offsets
+    flat = padded.reshape(n, history, -1).gather(2, index[:, None, :].expand(n, history, -1))
+    return flat.reshape(n, history, height, width)
 
 
 def _td_update(
@@ -126,10 +127,9 @@ def _td_update(
     frames = torch.cat([now.frames, after.frames])
     if config.augment_shift > 0:
         frames = shift_frames(frames, config.augment_shift)
-    q_both = q_net(frames, torch.cat([now.actions, after.actions]))
-    q_taken = q_both[:n].gather(1, actions[:, :1])[:, 0]
+    q_taken = q_net(frames[:n], now.actions).gather(1, actions[:, :1])[:, 0]
     with torch.no_grad():
-        best_next = q_both[n:].argmax(dim=1, keepdim=True)
+        best_next = q_net(frames[n:], after.actions).argmax(dim=1, keepdim=True)
         q_next = target(frames[n:], after.actions).gather(1, best_next)[:, 0]
         reward = torch.from_numpy(batch.reward).to(device)
         alive = 1.0 - torch.from_numpy(batch.terminated.astype(np.float32)).to(device)
@@ -212,7 +212,7 @@ def train_dqn(
     q_net = build_q_network(config).to(device)
     validation_policy(q_net, config, classifier)  # fails now, not after the first eval_every steps
     target = copy.deepcopy(q_net)
-    optimizer = torch.optim.Adam(q_net.parameters(), lr=config.lr)
+    optimizer = torch.optim.Adam(q_net.parameters(), lr=config.lr, fused=True)
     replay = PrioritizedReplay(
         config.buffer_size,
         config.frame_history,
@@ -253,6 +253,7 @@ def train_dqn(
     stats = _Stats()
     started = time.perf_counter()
     next_eval = (step // config.eval_every + 1) * config.eval_every
+    interval_start, interval_step = time.perf_counter(), step
     while step < config.steps:
         obs = env.observe()
         with torch.no_grad():
@@ -294,6 +295,8 @@ def train_dqn(
         if step >= next_eval or step >= config.steps:
             next_eval += config.eval_every
             wall = wall_before + time.perf_counter() - started
+            interval_s = time.perf_counter() - interval_start
+            interval_steps = step - interval_step
             evaluation = evaluate_policy(
                 validation_policy(q_net, config, classifier),
                 data,
@@ -314,7 +317,7 @@ def train_dqn(
                 "wall_s": round(wall, 2),
                 "train/epsilon": epsilon_at(config, step),
                 "train/updates": updates,
-                "train/steps_per_s": step / max(wall, 1e-9),
+                "train/steps_per_s": interval_steps / max(interval_s, 1e-9),
                 **stats.row(),
                 **{f"val/{k}": float(v) for k, v in summary.items()},
                 "val/best_reachability_median": best,
@@ -353,4 +356,5 @@ def train_dqn(
             )
             if progress is not None:
                 progress(step, config.steps, row)
+            interval_start, interval_step = time.perf_counter(), step
     return DQNResult(step, best_step, best, wall_before + time.perf_counter() - started)

@@ -192,7 +192,9 @@ def train_frame_classifier(
     torch.manual_seed(config.seed)
     generator = torch.Generator(device).manual_seed(config.seed)
     model = build_classifier(config, 2 if stop else len(Action)).to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    optimizer = torch.optim.Adam(
+        model.parameters(), lr=config.lr, weight_decay=config.weight_decay, fused=True
+    )
     pool = _frames_of(data, "train")
     data.subjects_in("val")
     labels = correct_actions(data)

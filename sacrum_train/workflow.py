@@ -4,6 +4,7 @@ load a trained agent back, and evaluate it on a split with its pictures.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import shutil
@@ -83,12 +84,14 @@ def train_dqn_agent(
     config: DQNConfig,
     *,
     stop_classifier: Path | None = None,
+    classifier_steps: int | None = None,
     resume: bool = False,
     force: bool = False,
     progress: Progress | None = None,
 ) -> RunFolder:
-    """Train V-, M- or MS-DQN into a run folder (MS-DQN: with a stop classifier run, trained here when not
-    given), then evaluate the selected checkpoint on the test subjects."""
+    """Train V-, M- or MS-DQN into a run folder (MS-DQN: with a stop classifier run, trained here into
+    RUN/stop with `classifier_steps` updates when not given), then evaluate the selected checkpoint on the
+    test subjects."""
     set_threads(config.threads)
     device = resolve_device(config.device)
     data = load_data(grids, config, device)
@@ -110,12 +113,45 @@ def train_dqn_agent(
                     device=config.device,
                     threads=config.threads,
                 )
+                if classifier_steps is not None:
+                    classifier_config = dataclasses.replace(classifier_config, steps=classifier_steps)
                 train_classifier(grids, source, classifier_config, stop=True, force=True, progress=progress)
             _adopt_stop_classifier(RunFolder.open(source), data, copy)
         classifier = load_stop_classifier(copy, device)
     train_dqn(data, config, run, classifier=classifier, resume=resume, progress=progress)
+    if config.n_actions == 4 and config.tune_stop_threshold:
+        tune_stop_threshold(run, data, config)
     evaluate_run(run, data, "test")
     return run
+
+
+STOP_THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99)
+
+
+def tune_stop_threshold(run: RunFolder, data: GridData, config: DQNConfig) -> float:
+    """Choose MS-DQN's stop threshold on the validation subjects (best median reachability, then mean;
+    the lower threshold on a tie) for the selected checkpoint; run.json and eval/val/stop_thresholds.csv
+    record it."""
+    agent = load_agent(run, data)
+    assert agent.q_net is not None
+    assert agent.classifier is not None
+    move = greedy_policy(agent.q_net)
+    rows = []
+    for threshold in STOP_THRESHOLDS:
+        policy = stop_first_policy(agent.classifier, threshold, move)
+        summary = evaluate_policy(policy, data, "val", spec=agent.spec, seed=config.seed).summary
+        rows.append({"stop_threshold": threshold, **summary})
+    table = pd.DataFrame(rows)
+    table.to_csv(run.eval_dir("val") / "stop_thresholds.csv", index=False)
+    best = table.sort_values(
+        ["reachability_median", "reachability_mean", "stop_threshold"], ascending=[False, False, True]
+    ).iloc[0]
+    chosen = float(best["stop_threshold"])
+    run.update_config(dataclasses.replace(config, stop_threshold=chosen))
+    logger.info(
+        "stop threshold %.2f: validation reachability median %.3f", chosen, best["reachability_median"]
+    )
+    return chosen
 
 
 def _adopt_stop_classifier(source: RunFolder, data: GridData, destination: Path) -> None:
@@ -137,8 +173,6 @@ def load_stop_classifier(path: Path, device: str) -> FrameClassifier:
 
 
 def _config_from(kind: type[Any], values: dict[str, Any], source: Path) -> Any:
-    import dataclasses
-
     names = {f.name for f in dataclasses.fields(kind)}
     try:
         kept = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items() if k in names}

@@ -155,6 +155,10 @@ def _dqn_command(kind: AgentKind) -> Any:
         stop_classifier: Annotated[
             Path | None, typer.Option(help="MS-DQN: a stop classifier run (else one is trained first).")
         ] = None,
+        classifier_steps: Annotated[
+            int | None,
+            typer.Option(help="MS-DQN without --stop-classifier: updates of the classifier it trains."),
+        ] = None,
         resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out.")] = False,
         force: Force = False,
         quiet: Quiet = False,
@@ -175,6 +179,7 @@ def _dqn_command(kind: AgentKind) -> Any:
                 out,
                 resolved,
                 stop_classifier=stop_classifier,
+                classifier_steps=classifier_steps,
                 resume=resume,
                 force=force,
                 progress=_progress(quiet),
