@@ -84,7 +84,7 @@ def epsilon_at(config: DQNConfig, step: int) -> float:
     return config.eps_start + min(1.0, step / span) * (config.eps_final - config.eps_start)
 
 
-def shift_frames(frames: torch.Tensor, pixels: int) -> torch.Tensor:
+def shift_frames(frames: torch.Tensor, pixels: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """Each observation moved by a random whole-pixel shift of up to `pixels` (edges repeated), the same
     for all its history frames: the augmentation of DrQ, against memorising each subject's speckle.
 
@@ -96,7 +96,7 @@ def shift_frames(frames: torch.Tensor, pixels: int) -> torch.Tensor:
     """
     n, history, height, width = frames.shape
     padded = functional.pad(frames.float() / 255, (pixels,) * 4, mode="replicate")
-    dy, dx = torch.randint(0, 2 * pixels + 1, (2, n), device=frames.device)
+    dy, dx = torch.randint(0, 2 * pixels + 1, (2, n), device=frames.device, generator=generator)
     stride = width + 2 * pixels
     rows = torch.arange(height, device=frames.device)[:, None] * stride
     offsets = (rows + torch.arange(width, device=frames.device)).reshape(-1)
@@ -113,6 +113,7 @@ def _td_update(
     config: DQNConfig,
     batch: Transition,
     weights: np.ndarray[Any, Any],
+    generator: torch.Generator | None = None,
 ) -> tuple[np.ndarray[Any, Any], float, float]:
     """One double-DQN update on a replay batch; returns |TD errors|, the loss and the mean Q."""
     device = data.device
@@ -126,7 +127,7 @@ def _td_update(
     n = len(subject)
     frames = torch.cat([now.frames, after.frames])
     if config.augment_shift > 0:
-        frames = shift_frames(frames, config.augment_shift)
+        frames = shift_frames(frames, config.augment_shift, generator)
     q_taken = q_net(frames[:n], now.actions).gather(1, actions[:, :1])[:, 0]
     with torch.no_grad():
         best_next = q_net(frames[n:], after.actions).argmax(dim=1, keepdim=True)
@@ -285,7 +286,7 @@ def train_dqn(
         ):
             beta = config.per_beta + min(1.0, step / config.steps) * (1.0 - config.per_beta)
             batch, indices, weights = replay.sample(config.batch_size, beta, rng)
-            td, loss, q_mean = _td_update(q_net, target, optimizer, data, config, batch, weights)
+            td, loss, q_mean = _td_update(q_net, target, optimizer, data, config, batch, weights, act_gen)
             replay.update_priorities(indices, td)
             stats.losses.append(loss)
             stats.q_values.append(q_mean)
