@@ -11,8 +11,7 @@ and section 1.6 measured at about 4,700 steps/s (V-DQN: 1 frame) and 1,000 steps
 Every case steps random actions, resets ended episodes and builds the observation of every environment at
 every step. GridEnv runs at 272x258 (the authors' size) and 64x64 (the default training size), with the
 V-DQN observation (1 frame) and the M-DQN one (4 frames, 5 actions), for several n_envs; each is compared
-with the authors-style path of the same observation. Also measured: GridEnv with its observation gathered
-by `index_select` over flattened frames (`observe_index_select`, a proposed change to `env.observe`).
+with the authors-style path of the same observation.
 Cases are interleaved over `--rounds` rounds and the best round of each is kept (the machine is shared).
 """
 
@@ -31,7 +30,7 @@ import numpy.typing as npt
 import torch
 
 from sacrum_train.data import GridData, make_grid_data
-from sacrum_train.env import EnvConfig, GridEnv, Observation, RewardConfig
+from sacrum_train.env import EnvConfig, GridEnv, RewardConfig
 
 AUTHORS_SIZE = (272, 258)
 TRAIN_SIZE = (64, 64)
@@ -141,21 +140,6 @@ class AuthorsStyleEnv:
         return self.generate_observation(), reward, done, {}
 
 
-def observe_index_select(env: GridEnv) -> Observation:
-    """`env.observe()` with the frames gathered by `index_select` over [subjects * bins * slots, H, W].
-
-    A proposed change to `sacrum_train.env.observe`: advanced indexing over three leading dimensions copies
-    element by element, `index_select` on one dimension copies whole frames.
-    """
-    data, n, history = env.data, env.n_envs, env.config.frame_history
-    flat = data.frames.view(-1, *data.image_size)
-    index = (env.subject[:, None] * data.n_bins + env.bins) * data.frames_per_bin + env.slots
-    frames = flat.index_select(0, index.reshape(-1)).view(n, history, *data.image_size)
-    taken = env.actions >= 0
-    one_hot = torch.nn.functional.one_hot(env.actions.clamp(min=0), env.config.n_actions) * taken[..., None]
-    return Observation(frames, one_hot.reshape(n, -1).to(torch.float32))
-
-
 def authors_stepper(env: AuthorsStyleEnv) -> Callable[[], int]:
     """One random step of the authors-style path (reset on done), as their benchmark stepped it."""
 
@@ -168,7 +152,7 @@ def authors_stepper(env: AuthorsStyleEnv) -> Callable[[], int]:
     return step
 
 
-def grid_stepper(data: GridData, config: EnvConfig, n_envs: int, proposed: bool) -> Callable[[], int]:
+def grid_stepper(data: GridData, config: EnvConfig, n_envs: int) -> Callable[[], int]:
     """One random step of every environment, ended episodes reset, every observation built."""
     generator = torch.Generator().manual_seed(0)
     env = GridEnv(data, config, n_envs, tuple(range(len(data.subject_ids))), generator)
@@ -177,7 +161,7 @@ def grid_stepper(data: GridData, config: EnvConfig, n_envs: int, proposed: bool)
         action = torch.randint(config.n_actions, (n_envs,), generator=generator)
         result = env.step(action)
         env.reset(result.terminated | result.truncated)
-        obs = observe_index_select(env) if proposed else env.observe()
+        obs = env.observe()
         assert obs.frames.shape == (n_envs, config.frame_history, *data.image_size)
         return n_envs
 
@@ -201,7 +185,7 @@ class Case:
     flavour: str
     image_size: tuple[int, int]
     n_envs: int
-    observe: str  # "authors-style", "GridEnv.observe" or "index_select (proposed)"
+    observe: str  # "authors-style" or "GridEnv.observe"
     steps_per_s: float = 0.0
     ratio: float | None = None
     target: float | None = None
@@ -230,10 +214,11 @@ def build_cases(
         for flavour, (history, memory) in FLAVOURS.items():
             config = EnvConfig(frame_history=history, action_memory=memory)
             for n in n_envs:
-                for observe, proposed in (("GridEnv.observe", False), ("index_select (proposed)", True)):
-                    label = f"{flavour} GridEnv {size[0]}x{size[1]} n_envs={n} {observe}"
-                    cases.append(Case(label, flavour, size, n, observe, target=TARGETS.get((size, flavour))))
-                    steppers[label] = grid_stepper(data, config, n, proposed)
+                label = f"{flavour} GridEnv {size[0]}x{size[1]} n_envs={n}"
+                cases.append(
+                    Case(label, flavour, size, n, "GridEnv.observe", target=TARGETS.get((size, flavour)))
+                )
+                steppers[label] = grid_stepper(data, config, n)
     return cases, steppers
 
 
