@@ -257,7 +257,8 @@ class PrioritizedReplay:
         self._position = (self._position + skipped) % self._capacity
         kept = count - skipped
         slots = (self._position + np.arange(kept)) % self._capacity
-        for name, array in zip(Transition._fields, batch, strict=True):
+        for name in Transition._fields:
+            array: npt.NDArray[Any] = getattr(batch, name)
             self._store[name][slots] = array[skipped:]
         self._tree.update(slots, np.full(kept, self._max_priority**self.alpha))
         self._position = (self._position + kept) % self._capacity
@@ -374,7 +375,8 @@ class PrioritizedReplay:
             "actions": self.action_memory + 1,
         }
         problems = []
-        for name, array in zip(Transition._fields, batch, strict=True):
+        for name in Transition._fields:
+            array = getattr(batch, name)
             expected = (count, widths[name]) if name in widths else (count,)
             if np.shape(array) != expected:
                 problems.append(f"{name} has shape {np.shape(array)}, expected {expected}")

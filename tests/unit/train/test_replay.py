@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -200,7 +201,9 @@ def test_sample_returns_the_stored_fields_and_dtypes() -> None:
     added = _transitions(np.random.default_rng(5), 50)
     replay.add(added)
     batch, indices, weights = replay.sample(8, 0.4, np.random.default_rng(6))
-    for name, sampled, source in zip(Transition._fields, batch, added, strict=True):
+    for name in Transition._fields:
+        sampled: npt.NDArray[Any] = getattr(batch, name)
+        source: npt.NDArray[Any] = getattr(added, name)
         np.testing.assert_array_equal(sampled, source[indices], err_msg=name)
         assert sampled.dtype == source.dtype
     assert indices.dtype == np.int64
