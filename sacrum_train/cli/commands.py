@@ -75,62 +75,39 @@ def _summary(document: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def classifier(
-    grids: Grids,
-    out: Out,
-    steps: Steps = None,
-    seed: Seed = None,
-    device: Device = None,
-    image_size: ImageSize = None,
-    backbone: BackboneOpt = None,
-    config: ConfigFile = None,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Train the stop classifier (sacrum or not, one frame), with sacrum oversampling and augmentation."""
-    from sacrum_data.cli._common import reporting_errors
-    from sacrum_train import workflow
+def _supervised_command(stop: bool) -> Any:
+    """The `classifier` (stop=True) or `cnn` command: the same options, another target."""
 
-    with reporting_errors():
-        resolved = build_config(
-            SupervisedConfig,
-            SupervisedConfig(),
-            config,
-            _overrides(steps, seed, device, image_size, backbone),
-        )
-        run = workflow.train_classifier(
-            grids, out, resolved, stop=True, force=force, progress=_progress(quiet)
-        )
-    typer.echo(f"stop classifier in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
+    def command(
+        grids: Grids,
+        out: Out,
+        steps: Steps = None,
+        seed: Seed = None,
+        device: Device = None,
+        image_size: ImageSize = None,
+        backbone: BackboneOpt = None,
+        config: ConfigFile = None,
+        force: Force = False,
+        quiet: Quiet = False,
+    ) -> None:
+        from sacrum_data.cli._common import reporting_errors
+        from sacrum_train import workflow
 
+        with reporting_errors():
+            overrides = _overrides(steps, seed, device, image_size, backbone)
+            resolved = build_config(SupervisedConfig, SupervisedConfig(), config, overrides)
+            run = workflow.train_classifier(
+                grids, out, resolved, stop=stop, force=force, progress=_progress(quiet)
+            )
+        what = "stop classifier" if stop else "CNN baseline"
+        typer.echo(f"{what} in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
 
-def cnn(
-    grids: Grids,
-    out: Out,
-    steps: Steps = None,
-    seed: Seed = None,
-    device: Device = None,
-    image_size: ImageSize = None,
-    backbone: BackboneOpt = None,
-    config: ConfigFile = None,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Train the supervised CNN baseline: the correct action(s) of each frame, minimum cross-entropy."""
-    from sacrum_data.cli._common import reporting_errors
-    from sacrum_train import workflow
-
-    with reporting_errors():
-        resolved = build_config(
-            SupervisedConfig,
-            SupervisedConfig(),
-            config,
-            _overrides(steps, seed, device, image_size, backbone),
-        )
-        run = workflow.train_classifier(
-            grids, out, resolved, stop=False, force=force, progress=_progress(quiet)
-        )
-    typer.echo(f"CNN baseline in {run.path}; test: {_summary(_read_eval(run.path, 'test'))}")
+    command.__doc__ = (
+        "Train the stop classifier (sacrum or not, one frame), with sacrum oversampling and augmentation."
+        if stop
+        else "Train the supervised CNN baseline: the correct action(s) of each frame, minimum cross-entropy."
+    )
+    return command
 
 
 def _read_eval(run: Path, split: str) -> dict[str, Any]:
@@ -263,10 +240,10 @@ def epilog(kind: type[Any], base: Any) -> str:
 
 def register(app: typer.Typer) -> None:
     """Add the commands to the sacrum-train app."""
-    app.command("classifier", no_args_is_help=True, epilog=epilog(SupervisedConfig, SupervisedConfig()))(
-        classifier
-    )
-    app.command("cnn", no_args_is_help=True, epilog=epilog(SupervisedConfig, SupervisedConfig()))(cnn)
+    for name, stop in (("classifier", True), ("cnn", False)):
+        app.command(name, no_args_is_help=True, epilog=epilog(SupervisedConfig, SupervisedConfig()))(
+            _supervised_command(stop)
+        )
     for kind in (AgentKind.V_DQN, AgentKind.M_DQN, AgentKind.MS_DQN):
         app.command(kind.value, no_args_is_help=True, epilog=epilog(DQNConfig, variant_defaults(kind)))(
             _dqn_command(kind)
