@@ -8,7 +8,7 @@ from pathlib import Path
 
 from sacrum_data.errors import RecordingError
 from sacrum_data.session import SESSION_FILE, SessionSettings, read_session
-from sacrum_data.sources.bags import find_recordings, open_recording
+from sacrum_data.sources.bags import MessageTypes, find_recordings, open_recording, parse_message_types
 from sacrum_data.sources.frame_tables import find_png_sequences, find_timestamps_sidecar
 from sacrum_data.sources.video import find_videos
 
@@ -36,6 +36,8 @@ class SubjectInputs:
     timestamps: Path | None
     """The video's timestamps sidecar, when there is one."""
     session: SessionSettings
+    message_types: MessageTypes | None = None
+    """Definitions of custom message types given in session.yaml, parsed."""
 
     @property
     def files(self) -> list[Path]:
@@ -70,8 +72,11 @@ def discover_subject(folder: Path) -> SubjectInputs:
 
     Raises:
         RecordingError: no pose recording, no frames, or several where session.yaml names none.
+        ConfigError: session.yaml is invalid (also a `message_types` text that does not parse).
     """
     session = read_session(folder)
+    types = session.message_types
+    message_types = parse_message_types(types, folder / SESSION_FILE) if types else None
     recordings = _pick(folder, find_recordings(folder), session.poses, "pose recording", "poses")
     if not recordings:
         raise RecordingError(
@@ -84,9 +89,11 @@ def discover_subject(folder: Path) -> SubjectInputs:
         frames = videos[0]
         kind = FrameSourceKind.PNG if frames.is_dir() else FrameSourceKind.VIDEO
         sidecar = find_timestamps_sidecar(frames) if kind == FrameSourceKind.VIDEO else None
-        return SubjectInputs(folder.name, folder, kind, frames, poses, sidecar, session)
+        return SubjectInputs(folder.name, folder, kind, frames, poses, sidecar, session, message_types)
     if find_image_topics(poses):
-        return SubjectInputs(folder.name, folder, FrameSourceKind.BAG, poses, poses, None, session)
+        return SubjectInputs(
+            folder.name, folder, FrameSourceKind.BAG, poses, poses, None, session, message_types
+        )
     raise RecordingError(
         f"No video in '{folder}': expected an .mp4/.avi/.mkv/.mov, a PNG folder with frames.csv, "
         f"or image messages in '{poses.name}'."

@@ -49,7 +49,7 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
     """
     config = config or IngestConfig()
     inputs = discover_subject(folder)
-    with open_recording(inputs.poses) as bag:
+    with open_recording(inputs.poses, inputs.message_types) as bag:
         topics = tuple(TopicLine(t, i.msgtype, i.count) for t, i in sorted(bag.topics.items()))
         candidates = tuple(find_pose_candidates(bag))
     video = _describe_frames(inputs)

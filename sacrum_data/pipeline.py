@@ -183,9 +183,11 @@ def ingest_subject(
 def read_track(inputs: SubjectInputs, config: IngestConfig) -> PoseTrack:
     topic = config.pose_topic or inputs.session.pose_topic
     frames = config.pose_frames or inputs.session.pose_frames
-    with open_recording(inputs.poses) as bag:
+    with open_recording(inputs.poses, inputs.message_types) as bag:
         candidates = find_pose_candidates(bag)
-        chosen = select_pose_candidate(candidates, topic=topic, frames=frames, path=inputs.poses)
+        chosen = select_pose_candidate(
+            candidates, topic=topic, frames=frames, path=inputs.poses, undefined=bag.undefined_topics()
+        )
         return read_pose_track(bag, chosen)
 
 

@@ -39,6 +39,9 @@ class SessionSettings:
     """Make row 0 the last sweep acquired instead of the first."""
     flip_cols: bool | None = None
     """Make column 0 the end where the first sweep ends instead of where it starts."""
+    message_types: tuple[tuple[str, str], ...] | None = None
+    """Message definitions as .msg text, (type name, text) pairs such as ('iiwa_msgs/msg/CartesianPose',
+    'geometry_msgs/PoseStamped pose ...'), for custom types the recording stores no definition of."""
 
 
 def read_session(folder: Path) -> SessionSettings:
@@ -95,6 +98,8 @@ def _convert(path: Path, key: str, value: Any) -> Any:
         ):
             raise ConfigError(f"'pose_frames' in '{path}' must be [PARENT, CHILD], got {value!r}.")
         return (parts[0].strip(), parts[1].strip())
+    if key == "message_types":
+        return _message_types(path, value)
     if key == "crop":
         ok = (
             isinstance(value, list)
@@ -105,6 +110,27 @@ def _convert(path: Path, key: str, value: Any) -> Any:
             raise ConfigError(f"'crop' in '{path}' must be [x, y, width, height] in pixels, got {value!r}.")
         return tuple(value)
     raise AssertionError(key)  # every known key is handled above
+
+
+def _message_types(path: Path, value: Any) -> tuple[tuple[str, str], ...]:
+    """`{pkg/Type or pkg/msg/Type: .msg text}` -> ((pkg/msg/Type, text), ...); names in ROS 2 spelling."""
+    if not isinstance(value, dict) or not value:
+        raise ConfigError(
+            f"'message_types' in '{path}' must map type names to .msg text, e.g. "
+            f"{{iiwa_msgs/msg/CartesianPose: 'geometry_msgs/PoseStamped pose ...'}}, got {value!r}."
+        )
+    pairs = []
+    for name, text in value.items():
+        parts = str(name).split("/")
+        if len(parts) not in (2, 3) or not all(parts) or (len(parts) == 3 and parts[1] != "msg"):
+            raise ConfigError(
+                f"'message_types' in '{path}': '{name}' is not a message type name "
+                "(pkg/Type or pkg/msg/Type)."
+            )
+        if not isinstance(text, str) or not text.strip():
+            raise ConfigError(f"'message_types' in '{path}': the definition of '{name}' must be .msg text.")
+        pairs.append((f"{parts[0]}/msg/{parts[-1]}", text))
+    return tuple(pairs)
 
 
 def _expect(path: Path, key: str, value: Any, kind: type, words: str) -> Any:

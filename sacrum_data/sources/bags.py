@@ -33,9 +33,17 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 from rosbags.typesys.store import Typestore
 from zstandard import ZstdError
 
-from sacrum_data.errors import RecordingError
+from sacrum_data.errors import ConfigError, RecordingError
 
-__all__ = ["Recording", "TopicInfo", "find_recordings", "open_recording", "stamp_ns"]
+__all__ = [
+    "MessageTypes",
+    "Recording",
+    "TopicInfo",
+    "find_recordings",
+    "open_recording",
+    "parse_message_types",
+    "stamp_ns",
+]
 
 _LOG = logging.getLogger(__name__)
 
@@ -77,6 +85,38 @@ class TopicInfo:
     count: int
 
 
+@dataclass(frozen=True)
+class MessageTypes:
+    """Message definitions given by the user for recordings that store none (session.yaml's `message_types`).
+
+    Attributes:
+        definitions: Parsed field definitions by type name (``parse_message_types``).
+        source: Where they were given, named in errors (the session.yaml).
+    """
+
+    definitions: Typesdict
+    source: Path
+
+
+def parse_message_types(texts: Collection[tuple[str, str]], source: Path) -> MessageTypes:
+    """Parse ``(type name, .msg text)`` pairs; a text may reference its package's types by their short name.
+
+    Raises:
+        ConfigError: A text does not parse (naming ``source`` and the type).
+    """
+    definitions: Typesdict = {}
+    for name, text in texts:
+        try:
+            definitions.update(get_types_from_msg(text, name))
+        except TypesysError as err:
+            reason = str(err).splitlines()[0].rstrip(":")
+            raise ConfigError(
+                f"The .msg text of '{name}' under 'message_types' in '{source}' does not parse "
+                f"({reason}); give it as in the type's .msg file, one 'type name' field per line."
+            ) from None
+    return MessageTypes(definitions, source)
+
+
 class _Source(Protocol):
     """A container reader behind ``Recording``."""
 
@@ -85,6 +125,8 @@ class _Source(Protocol):
     typedefs: Typesdict
 
     def iter_raw(self, topics: Collection[str]) -> Iterator[tuple[str, int, bytes, Decoder]]: ...
+
+    def add_types(self, definitions: Typesdict) -> None: ...
 
     def close(self) -> None: ...
 
@@ -155,6 +197,10 @@ class Recording:
             return {}
         return {name: _describe_field(desc) for name, desc in definition[1]}
 
+    def undefined_topics(self) -> dict[str, str]:
+        """Topics whose message type has no definition here (neither stored nor stock): topic -> type."""
+        return {t: info.msgtype for t, info in self.topics.items() if not self.field_types(info.msgtype)}
+
     def _note(self, text: str) -> None:
         if text not in self.notes:
             _LOG.warning("%s: %s", self.path, text)
@@ -211,11 +257,16 @@ def find_recordings(folder: Path) -> list[Path]:
     return found
 
 
-def open_recording(path: Path) -> Recording:
+def open_recording(path: Path, message_types: MessageTypes | None = None) -> Recording:
     """Open a ROS 1 bag, a rosbag2 folder, or a bare .db3 / .mcap file.
+
+    Args:
+        path: The recording.
+        message_types: Definitions of types the recording stores none of; those it does store win.
 
     Raises:
         RecordingError: The path is missing, not a recording, corrupt, unreadable or empty.
+        ConfigError: ``message_types`` reference a type that is defined nowhere.
     """
     path = Path(path)
     if not path.exists():
@@ -236,7 +287,42 @@ def open_recording(path: Path) -> Recording:
         source.close()
         detail = f" ({'; '.join(source.notes)})" if source.notes else ""
         raise RecordingError(f"Recording '{path}' holds no messages{detail}; record again or remove it.")
+    if message_types is not None:
+        try:
+            _add_message_types(source, message_types, get_typestore(store))
+        except ConfigError:
+            source.close()
+            raise
     return Recording(path, source, store)
+
+
+def _add_message_types(source: _Source, given: MessageTypes, stock: Typestore) -> None:
+    """Give ``source`` the user's types it lacks, and every type they reference (the recording's or stock)."""
+    known = {**stock.fielddefs, **source.typedefs}
+    for name, definition in given.definitions.items():
+        if name in source.typedefs and source.typedefs[name][1] != definition[1]:
+            source.notes.append(
+                f"'message_types' in '{given.source}' defines {name}, which the recording also defines; "
+                "the recording's definition was used"
+            )
+    wanted = {name: d for name, d in given.definitions.items() if name not in source.typedefs}
+    pending = list(wanted)
+    while pending:
+        name = pending.pop()
+        for field_name, desc in wanted[name][1]:
+            ref = _referenced_type(desc)
+            if ref is None or ref in wanted or ref in source.typedefs:
+                continue
+            if ref not in known:
+                raise ConfigError(
+                    f"'message_types' in '{given.source}': field '{field_name}' of {name} is of type "
+                    f"'{ref}', which neither message_types, the recording nor the stock definitions "
+                    "define; add its .msg text under message_types."
+                )
+            wanted[ref] = known[ref]
+            pending.append(ref)
+    if wanted:
+        source.add_types(wanted)
 
 
 def _open_source(path: Path, store: Stores) -> _Source:
@@ -303,6 +389,16 @@ def _describe_field(desc: Any) -> str:
     return _describe_field(spec[0]) + "[]"
 
 
+def _referenced_type(desc: Any) -> str | None:
+    """The message type a field holds (also as array or sequence elements); None for scalars."""
+    node, spec = desc
+    if node == Nodetype.BASE:
+        return None
+    if node == Nodetype.NAME:
+        return str(spec)
+    return _referenced_type(spec[0])
+
+
 def _normalise_msgtype(name: str) -> str:
     """'geometry_msgs/PoseStamped' (ROS 1) -> 'geometry_msgs/msg/PoseStamped'."""
     parts = name.split("/")
@@ -345,6 +441,11 @@ class _RosbagsSource:
                 yield connection.topic, log_time_ns, raw, self._decoders[connection.id]
         except _READ_ERRORS as err:
             raise RecordingError(f"Cannot read '{self._reader.paths[0]}': {err}. {_ADVICE}") from err
+
+    def add_types(self, definitions: Typesdict) -> None:
+        """Decode and describe these types too (the reader's typestore lacks them)."""
+        self._reader.typestore.register(definitions)
+        self.typedefs.update(definitions)
 
     def close(self) -> None:
         self._reader.close()
@@ -468,6 +569,9 @@ class _McapSource:
                     yield channel.topic, message.log_time, message.data, decoder
         except _CUT_ERRORS:
             return  # the cut was noted when the file was opened
+
+    def add_types(self, definitions: Typesdict) -> None:
+        """Nothing to add: MCAP channels carry their schemas, and decoders are built from those."""
 
     def close(self) -> None:
         """Nothing stays open between passes."""

@@ -9,7 +9,7 @@ or a chain of TF frames: every ancestor -> descendant chain of the tree that ``/
 from __future__ import annotations
 
 import logging
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from operator import attrgetter
 from pathlib import Path
@@ -97,6 +97,7 @@ def select_pose_candidate(
     topic: str | None,
     frames: tuple[str, str] | None,
     path: Path,
+    undefined: Mapping[str, str] | None = None,
 ) -> PoseCandidate:
     """Choose the probe pose stream: the one moving candidate, or the one named by topic and frames.
 
@@ -105,14 +106,23 @@ def select_pose_candidate(
         topic: The topic to use (``--pose-topic``), or None to detect.
         frames: (parent, child) of a TF chain (``--pose-frames``), or None.
         path: The recording, to name it in errors.
+        undefined: Topics whose type the recording does not define (``Recording.undefined_topics``),
+            named in the error when there is no candidate.
 
     Raises:
         RecordingError: Nothing matches what was named, several moving candidates remain, or none moves.
     """
     if not candidates:
+        hint = ""
+        if undefined:
+            listed = ", ".join(f"{t} ({msgtype})" for t, msgtype in sorted(undefined.items()))
+            hint = (
+                f" It stores no definition of the types of {listed}: give their .msg text under "
+                "'message_types' in session.yaml."
+            )
         raise RecordingError(
             f"'{path}' holds no pose stream: no PoseStamped, Pose, PoseWithCovarianceStamped, "
-            "TransformStamped, Odometry or TF topic, nor a message type containing a Pose."
+            f"TransformStamped, Odometry or TF topic, nor a message type containing a Pose.{hint}"
         )
     pool = _filter_named(candidates, topic, frames, path)
     moving = [c for c in pool if c.moving]

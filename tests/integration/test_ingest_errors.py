@@ -215,6 +215,23 @@ def test_unknown_session_key_suggests_the_near_one(case: Case) -> None:
     case.assert_fails("session.yaml", "S02", "pose_topc", "Did you mean 'pose_topic'?")
 
 
+def test_message_types_that_do_not_parse(case: Case) -> None:
+    (case.subject / "session.yaml").write_text(
+        "message_types:\n  iiwa_msgs/CartesianPose: 'geometry_msgs/PoseStamped[ pose'\n"
+    )
+    case.assert_fails("S02", "session.yaml", "iiwa_msgs/msg/CartesianPose", "does not parse")
+    result = runner.invoke(app, ["inspect", str(case.subject)])
+    _assert_one_line_error(result, "session.yaml", "iiwa_msgs/msg/CartesianPose", "does not parse")
+
+
+def test_message_types_naming_an_undefined_type(case: Case) -> None:
+    (case.subject / "session.yaml").write_text(
+        "message_types:\n  iiwa_msgs/CartesianPose: |\n"
+        "    geometry_msgs/PoseStamped pose\n    RedundancyInformation redundancy\n"
+    )
+    case.assert_fails("S02", "session.yaml", "'iiwa_msgs/msg/RedundancyInformation'", "add its .msg text")
+
+
 def test_crop_outside_the_frame(case: Case) -> None:
     (case.subject / "session.yaml").write_text("crop: [700, 500, 300, 300]\n")
     case.assert_fails("S02", "crop", "800 x 600")

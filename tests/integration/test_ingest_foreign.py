@@ -2,11 +2,12 @@
 
 Nothing here uses ``sacrum_data.synth``: a small trajectory generator of its own plans 11 parallel sweeps
 (pauses at both ends, the probe lifted and carried to the next start), renders screen captures whose
-ultrasound image is a function of the probe position, and the real writers store them as four labs
+ultrasound image is a function of the probe position, and the real writers store them as five labs
 would: a ROS 1 bag with the iiwa_stack pose type beside an OpenCV video and its timestamp sidecar; a
 rosbag2 MCAP with a TF tree (a base whose "up" is +y) and JPEG image messages; a bare zstd MCAP beside
 a variable-rate H.264 Matroska video timed by session.yaml; a rosbag2 sqlite3 bag with odometry and a
-static marker beside a PNG sequence. One ingest run takes them all; every stored frame is checked
+static marker beside a PNG sequence; a rosbag2 sqlite3 bag without message definitions, the custom pose
+type's .msg text in session.yaml. One ingest run takes them all; every stored frame is checked
 against the bin and position the generator says it was taken at.
 """
 
@@ -35,6 +36,7 @@ from tests.unit.sources.bagfactory import (
     Builder,
     Container,
     Message,
+    drop_definitions,
     sweep_messages,
     write_recording,
 )
@@ -256,18 +258,48 @@ def write_iiwa_bag_and_opencv_video(folder: Path) -> Truth:
     )
     write_recording(folder, "iiwa_2023-03-14-10-02-11", Container.BAG_LZ4, messages)
     frame_time_s = _frame_times(moves, 30.0, seed=2)
-    video = folder / "grabber.mp4"
+    _write_opencv_video_with_sidecar(folder / "grabber.mp4", moves, frame_time_s, 30.0)
+    return Truth(protocol, Z_UP, moves, frame_time_s)
+
+
+def _write_opencv_video_with_sidecar(
+    video: Path, moves: list[Move], frame_time_s: FloatArray, fps: float
+) -> None:
     writer = cv2.VideoWriter(
-        str(video), cv2.CAP_FFMPEG, cv2.VideoWriter.fourcc(*"mp4v"), 30.0, SCREEN_HW[::-1]
+        str(video), cv2.CAP_FFMPEG, cv2.VideoWriter.fourcc(*"mp4v"), fps, SCREEN_HW[::-1]
     )
     assert writer.isOpened()
     for gray in render(canonical_state(moves, frame_time_s)):
         writer.write(_bgr(gray))
     writer.release()
-    with (folder / "grabber.timestamps.csv").open("w", newline="") as f:
+    with video.with_suffix(".timestamps.csv").open("w", newline="") as f:
         rows = csv.writer(f)
         rows.writerow(["frame_index", "timestamp_ns"])
         rows.writerows(enumerate(_ns(frame_time_s).tolist()))
+
+
+def write_iiwa_db3_without_definitions(folder: Path) -> Truth:
+    """rosbag2 sqlite3 as recorded before ROS 2 Iron, without message definitions: iiwa_msgs/CartesianPose at
+    100 Hz, its .msg text (and that of the type it nests) in session.yaml; mp4v video at 25 fps + sidecar."""
+    protocol = Protocol(speed_mm_s=25.0)
+    moves, samples = _poses(protocol, Z_UP, 100.0, seed=11)
+    messages = sweep_messages(
+        Builder(ros1=False), samples, topic="/iiwa/state/CartesianPose", msgtype=CARTESIAN_POSE
+    )
+    bag = write_recording(folder, "iiwa_humble", Container.ROSBAG2_SQLITE3, messages)
+    drop_definitions(bag / f"{bag.name}.db3")
+    (folder / "session.yaml").write_text(
+        "message_types:\n"
+        "  iiwa_msgs/CartesianPose: |\n"
+        "    geometry_msgs/PoseStamped pose\n"
+        "    RedundancyInformation redundancy\n"
+        "  iiwa_msgs/RedundancyInformation: |\n"
+        "    float64 e1\n"
+        "    int32 status\n"
+        "    int32 turn\n"
+    )
+    frame_time_s = _frame_times(moves, 25.0, seed=12)
+    _write_opencv_video_with_sidecar(folder / "grabber.mp4", moves, frame_time_s, 25.0)
     return Truth(protocol, Z_UP, moves, frame_time_s)
 
 
@@ -403,6 +435,7 @@ VARIANTS = {
     "tf_yup_jpeg": Variant(write_tf_bag_with_jpeg_frames, "bag-frames"),
     "mcap_h264": Variant(write_mcap_and_h264_mkv, "session-video-start"),
     "odom_png": Variant(write_odometry_db3_and_png_sequence, "timestamps-csv"),
+    "iiwa_db3": Variant(write_iiwa_db3_without_definitions, "timestamps-csv"),
 }
 
 

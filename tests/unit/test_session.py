@@ -39,9 +39,28 @@ def test_values_are_converted(tmp_path: Path) -> None:
         ("pose_frames: [a]\n", "'pose_frames' in .* must be \\[PARENT, CHILD\\]"),
         ("crop: [1, 2\n", "is not valid YAML at line"),
         ("- a\n- b\n", "must be a mapping"),
+        ("message_types: [a]\n", "'message_types' in .* must map type names to .msg text"),
+        ("message_types: {CartesianPose: 'float64 x'}\n", "'CartesianPose' is not a message type name"),
+        ("message_types: {iiwa_msgs/CartesianPose: 3}\n", "definition of 'iiwa_msgs/CartesianPose' must be"),
+        ("message_type: {a/B: 'float64 x'}\n", "Did you mean 'message_types'?"),
     ],
 )
 def test_bad_settings_name_the_file_and_the_problem(tmp_path: Path, text: str, message: str) -> None:
     (tmp_path / "session.yaml").write_text(text)
     with pytest.raises(ConfigError, match=message):
         read_session(tmp_path)
+
+
+def test_message_types_are_named_in_ros2_spelling(tmp_path: Path) -> None:
+    (tmp_path / "session.yaml").write_text(
+        "message_types:\n"
+        "  iiwa_msgs/CartesianPose: |\n"
+        "    geometry_msgs/PoseStamped pose\n"
+        "    RedundancyInformation redundancy\n"
+        "  iiwa_msgs/msg/RedundancyInformation: 'float64 e1\n\nint32 status\n\nint32 turn'\n"
+    )
+    settings = read_session(tmp_path)
+    assert settings.message_types == (
+        ("iiwa_msgs/msg/CartesianPose", "geometry_msgs/PoseStamped pose\nRedundancyInformation redundancy\n"),
+        ("iiwa_msgs/msg/RedundancyInformation", "float64 e1\nint32 status\nint32 turn"),
+    )

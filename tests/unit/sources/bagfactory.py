@@ -31,7 +31,7 @@ NS_PER_S = 1_000_000_000
 CARTESIAN_POSE = "iiwa_msgs/msg/CartesianPose"
 TF_MSGTYPE = "tf2_msgs/msg/TFMessage"
 LEGACY_TF_MSGTYPE = "tf/msg/tfMessage"
-_IIWA_MSGS = {
+IIWA_MSGS = {
     "iiwa_msgs/msg/RedundancyInformation": "float64 e1\nint32 status\nint32 turn\n",
     CARTESIAN_POSE: "geometry_msgs/PoseStamped pose\nRedundancyInformation redundancy\n",
 }
@@ -112,7 +112,7 @@ class Builder:
         if ros1:  # Noetic's store has neither tf2_msgs nor the legacy tf/tfMessage
             types.update(get_types_from_msg(_ROS1_TF_MSGDEF, TF_MSGTYPE))
             types.update(get_types_from_msg(_ROS1_TF_MSGDEF, LEGACY_TF_MSGTYPE))
-        for name, text in _IIWA_MSGS.items():
+        for name, text in IIWA_MSGS.items():
             types.update(get_types_from_msg(text, name))
         self.typestore.register(types)
         self.types = self.typestore.types
@@ -272,10 +272,16 @@ def break_metadata_qos(folder: Path) -> None:
     metadata.write_text(text.replace("offered_qos_profiles: []", f'offered_qos_profiles: "{qos}"'))
 
 
-def drop_definitions(db3: Path) -> None:
-    """Remove the message definitions from a rosbag2 .db3, as in bags recorded before ROS 2 Iron."""
+def drop_definitions(db3: Path, msgtypes: Sequence[str] | None = None) -> None:
+    """Remove the message definitions from a rosbag2 .db3, as in bags recorded before ROS 2 Iron.
+
+    ``msgtypes`` removes only theirs: a bag whose recorder had no definition of a custom type.
+    """
     with sqlite3.connect(db3) as connection:
-        connection.execute("DELETE FROM message_definitions")
+        if msgtypes is None:
+            connection.execute("DELETE FROM message_definitions")
+        for msgtype in msgtypes or ():
+            connection.execute("DELETE FROM message_definitions WHERE topic_type = ?", (msgtype,))
 
 
 def write_stub_definition_bag(folder: Path, n_messages: int = 5) -> Path:

@@ -10,12 +10,13 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from sacrum_data.errors import RecordingError
+from sacrum_data.errors import ConfigError, RecordingError
 from sacrum_data.records import PoseCandidate, PoseKind, PoseTrack
-from sacrum_data.sources.bags import open_recording
+from sacrum_data.sources.bags import open_recording, parse_message_types
 from sacrum_data.sources.poses import find_pose_candidates, read_pose_track, select_pose_candidate
 from tests.unit.sources.bagfactory import (
     CARTESIAN_POSE,
+    IIWA_MSGS,
     LEGACY_TF_MSGTYPE,
     NS_PER_S,
     START_NS,
@@ -24,6 +25,7 @@ from tests.unit.sources.bagfactory import (
     Container,
     Message,
     Sweep,
+    drop_definitions,
     make_sweep,
     sweep_messages,
     truncate_copy,
@@ -148,6 +150,58 @@ def test_pose_fields_are_found_in_any_message_type(
     assert track.source.child_frame == child_frame
     np.testing.assert_array_equal(track.timestamp_ns, sweep.stamp_ns)
     np.testing.assert_allclose(track.position_mm, sweep.position_m * 1000.0)
+
+
+def write_custom_type_bag_without_its_definition(folder: Path, *, keep_others: bool) -> Path:
+    """rosbag2 sqlite3: CartesianPose on /iiwa/state/CartesianPose with its definition removed, beside a
+    motionless PoseStamped marker whose definition stays (``keep_others``) or goes too."""
+    builder = Builder(ros1=False)
+    messages = sweep_messages(
+        builder, make_sweep(N_POSES), topic="/iiwa/state/CartesianPose", msgtype=CARTESIAN_POSE
+    )
+    marker = builder.pose_stamped(START_NS, (0.3, 0.1, 0.0), (0.0, 0.0, 0.0, 1.0), "iiwa_link_0")
+    messages.insert(0, Message("/marker", POSE_STAMPED, START_NS, marker))
+    path = write_recording(folder, "custom", Container.ROSBAG2_SQLITE3, messages)
+    drop_definitions(path / f"{path.name}.db3", [CARTESIAN_POSE] if keep_others else None)
+    return path
+
+
+@pytest.mark.parametrize("keep_others", [True, False], ids=["other-definitions-kept", "no-definitions"])
+def test_a_custom_type_without_a_stored_definition_is_read_from_msg_text(
+    tmp_path: Path, keep_others: bool
+) -> None:
+    path = write_custom_type_bag_without_its_definition(tmp_path, keep_others=keep_others)
+    with open_recording(path) as recording:
+        assert [c.topic for c in find_pose_candidates(recording)] == ["/marker"]
+        assert recording.undefined_topics() == {"/iiwa/state/CartesianPose": CARTESIAN_POSE}
+    # The session names the nested type relative to its package, as iiwa_stack's .msg file does.
+    types = parse_message_types(list(IIWA_MSGS.items()), tmp_path / "session.yaml")
+    with open_recording(path, types) as recording:
+        candidates = find_pose_candidates(recording)
+        assert [c.topic for c in candidates] == ["/iiwa/state/CartesianPose", "/marker"]
+        track = read_pose_track(recording, candidates[0])
+        message = next(m for _, _, m in recording.messages(["/iiwa/state/CartesianPose"]))
+    assert message.redundancy.turn == 89
+    assert track.source.field_path == "pose.pose"
+    np.testing.assert_allclose(track.position_mm, make_sweep(N_POSES).position_m * 1000.0)
+
+
+def test_msg_text_naming_an_undefined_type_or_not_parsing_is_a_config_error(tmp_path: Path) -> None:
+    path = write_custom_type_bag_without_its_definition(tmp_path, keep_others=True)
+    session = tmp_path / "session.yaml"
+    only_outer = parse_message_types([(CARTESIAN_POSE, IIWA_MSGS[CARTESIAN_POSE])], session)
+    with pytest.raises(
+        ConfigError,
+        match="field 'redundancy' of iiwa_msgs/msg/CartesianPose is of type "
+        "'iiwa_msgs/msg/RedundancyInformation', which neither message_types",
+    ):
+        open_recording(path, only_outer)
+    with pytest.raises(
+        ConfigError,
+        match=r"The \.msg text of 'iiwa_msgs/msg/CartesianPose' under 'message_types' "
+        r"in '.*session\.yaml' does not parse",
+    ):
+        parse_message_types([(CARTESIAN_POSE, "geometry_msgs/PoseStamped[ pose\n")], session)
 
 
 def test_bare_pose_has_no_header_so_log_times_are_used(tmp_path: Path) -> None:
