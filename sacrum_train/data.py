@@ -98,6 +98,39 @@ class GridData:
         )
 
 
+def with_mirrored_subjects(data: GridData, split: str = "train") -> GridData:
+    """The data with a mirror image of every subject of `split` added: its sweeps in reverse order.
+
+    Paramedian longitudinal images do not show which side of the spine the probe is on, so bins at the
+    same distance left and right of the midline look alike. In a mirrored subject the images of the left
+    side sit on the right: an agent can no longer tell the side from a subject's own speckle and must
+    learn it from what its moves do. The mirrors join `split` under the ids `<id>~mirror`; the other
+    subjects keep their indices.
+    """
+    originals = data.subjects_in(split)
+    index = torch.tensor(originals, device=data.device)
+    shape = (len(originals), data.rows, data.cols)
+
+    def mirrored(table: torch.Tensor) -> torch.Tensor:
+        picked = table.index_select(0, index)
+        return picked.reshape(*shape, *picked.shape[2:]).flip(1).reshape(picked.shape)
+
+    first = len(data.subject_ids)
+    splits = dict(data.splits)
+    splits[split] = tuple(originals) + tuple(range(first, first + len(originals)))
+    return GridData(
+        frames=torch.cat([data.frames, mirrored(data.frames)]),
+        goals=torch.cat([data.goals, mirrored(data.goals)]),
+        distance=torch.cat([data.distance, mirrored(data.distance)]),
+        subject_ids=data.subject_ids + tuple(f"{data.subject_ids[s]}~mirror" for s in originals),
+        splits=splits,
+        rows=data.rows,
+        cols=data.cols,
+        dataset_version=data.dataset_version,
+        dataset_root=data.dataset_root,
+    )
+
+
 def goal_distances(goals: npt.NDArray[np.bool_]) -> npt.NDArray[np.int64]:
     """Manhattan distance of every bin to its nearest goal bin.
 

@@ -20,11 +20,11 @@ from torch.nn import functional
 
 from sacrum_train.agents import Policy, greedy_policy, stop_first_policy
 from sacrum_train.config import DQNConfig
-from sacrum_train.data import GridData
+from sacrum_train.data import GridData, with_mirrored_subjects
 from sacrum_train.env import EnvConfig, Event, GridEnv, observe
 from sacrum_train.errors import CheckpointError, TrainConfigError
 from sacrum_train.evaluate import ObservationSpec, evaluate_policy
-from sacrum_train.models import DuelingQNetwork, FrameClassifier, make_backbone
+from sacrum_train.models import DuelingQNetwork, FrameClassifier, make_backbone, scale_frames
 from sacrum_train.replay import PrioritizedReplay, Transition
 from sacrum_train.runs import RunFolder, load_model_state
 
@@ -105,6 +105,22 @@ def shift_frames(frames: torch.Tensor, pixels: int, generator: torch.Generator |
     return flat.reshape(n, history, height, width)
 
 
+def jitter_intensity(
+    frames: torch.Tensor, strength: float, generator: torch.Generator | None = None
+) -> torch.Tensor:
+    """Each observation under a random gain and gamma (the same for all its history frames), as subjects
+    and scanner settings differ in brightness and contrast.
+
+    Args:
+        frames: float32 [N, F, H, W] in [0, 1].
+        strength: gain in 1 +- strength, gamma in exp(+- strength).
+    """
+    n = frames.shape[0]
+    spread = torch.rand((2, n, 1, 1, 1), generator=generator, device=frames.device) * 2 - 1
+    gamma, gain = torch.exp(spread[0] * strength), 1 + spread[1] * strength
+    return (frames.clamp(min=1e-6) ** gamma * gain).clamp(0, 1)
+
+
 def _td_update(
     q_net: DuelingQNetwork,
     target: DuelingQNetwork,
@@ -128,6 +144,8 @@ def _td_update(
     frames = torch.cat([now.frames, after.frames])
     if config.augment_shift > 0:
         frames = shift_frames(frames, config.augment_shift, generator)
+    if config.augment_intensity > 0:
+        frames = jitter_intensity(scale_frames(frames), config.augment_intensity, generator)
     q_taken = q_net(frames[:n], now.actions).gather(1, actions[:, :1])[:, 0]
     with torch.no_grad():
         best_next = q_net(frames[n:], after.actions).argmax(dim=1, keepdim=True)
@@ -203,6 +221,8 @@ def train_dqn(
         resume: continue from run's last.pt.
         progress: called with (step, total steps, latest metrics) after every log row.
     """
+    if config.mirror_sweeps:
+        data = with_mirrored_subjects(data, "train")
     device = data.device
     torch.manual_seed(config.seed)
     env_gen = torch.Generator(device).manual_seed(config.seed)

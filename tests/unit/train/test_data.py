@@ -10,12 +10,19 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import pytest
+import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from sacrum_data.dataset import open_dataset
-from sacrum_train.data import goal_distances, load_grid_data, make_grid_data, resize_frames
+from sacrum_train.data import (
+    goal_distances,
+    load_grid_data,
+    make_grid_data,
+    resize_frames,
+    with_mirrored_subjects,
+)
 from sacrum_train.errors import TrainDataError
 from tests.train_fixtures import (
     COLS,
@@ -87,6 +94,24 @@ def test_grid_data_is_shared_not_copied() -> None:
     moved = data.to("cpu")
     assert moved.splits == data.splits
     assert moved.frames.data_ptr() == data.frames.data_ptr()
+
+
+def test_a_mirrored_subject_has_its_sweeps_in_reverse_order() -> None:
+    data = toy_data([[(0, 1)], [(2, 3), (1, 0)], [(1, 1)]], 3, 4)  # S01, S02 train, S03 val
+    mirrored = with_mirrored_subjects(data, "train")
+    assert mirrored.subject_ids == ("S01", "S02", "S03", "S01~mirror", "S02~mirror")
+    assert mirrored.splits["train"] == (0, 1, 3, 4)
+    assert mirrored.splits["val"] == data.splits["val"]
+    assert torch.equal(mirrored.frames[:3], data.frames)
+    for original, mirror in ((0, 3), (1, 4)):
+        for row in range(3):
+            for col in range(4):
+                there = (2 - row) * 4 + col
+                assert torch.equal(mirrored.frames[mirror, row * 4 + col], data.frames[original, there])
+                assert mirrored.goals[mirror, row * 4 + col] == data.goals[original, there]
+    assert mirrored.goals[3].nonzero().flatten().tolist() == [2 * 4 + 1]
+    expected = goal_distances(mirrored.goals.reshape(-1, 3, 4).numpy()).reshape(5, 12)
+    assert np.array_equal(mirrored.distance.numpy(), expected)
 
 
 def test_a_subject_without_a_goal_bin_is_named() -> None:

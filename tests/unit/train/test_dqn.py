@@ -13,7 +13,7 @@ import torch
 
 from sacrum_train.config import AgentKind, DQNConfig
 from sacrum_train.data import GridData
-from sacrum_train.dqn import build_q_network, epsilon_at, train_dqn
+from sacrum_train.dqn import build_q_network, epsilon_at, jitter_intensity, train_dqn
 from sacrum_train.errors import CheckpointError, TrainConfigError
 from sacrum_train.models import FrameClassifier, make_backbone
 from sacrum_train.runs import RunFolder, load_model_state
@@ -224,3 +224,29 @@ def test_epsilon_falls_linearly_over_the_exploration_fraction() -> None:
     assert epsilon_at(config, 50) == pytest.approx(0.55)
     assert epsilon_at(config, 100) == pytest.approx(0.1)
     assert epsilon_at(config, 300) == pytest.approx(0.1)
+
+
+def test_intensity_jitter_keeps_range_and_treats_a_history_alike() -> None:
+    generator = torch.Generator().manual_seed(0)
+    frames = torch.rand(64, 3, 8, 8, generator=generator)
+    frames[:, 1:] = frames[:, :1]
+    out = jitter_intensity(frames, 0.3, generator)
+    assert out.shape == frames.shape
+    assert float(out.min()) >= 0
+    assert float(out.max()) <= 1
+    assert torch.equal(out[:, 1], out[:, 0])
+    assert torch.equal(out[:, 2], out[:, 0])
+    assert not torch.allclose(out, frames)
+    ratio = out.mean((1, 2, 3)) / frames.mean((1, 2, 3))
+    assert float(ratio.std()) > 0.05  # each observation its own gain
+
+
+@pytest.mark.parametrize("change", [{"mirror_sweeps": True}, {"augment_intensity": 0.3}])
+def test_the_augmentations_change_the_run_and_repeat_with_the_seed(
+    tmp_path: Path, data: GridData, straight: RunFolder, change: dict[str, object]
+) -> None:
+    config = dataclasses.replace(CONFIG, **change)  # type: ignore[arg-type]
+    a = _train(tmp_path / "a", data, config)
+    b = _train(tmp_path / "b", data, config)
+    assert _metrics(a).equals(_metrics(b))
+    assert not _metrics(a).equals(_metrics(straight))
