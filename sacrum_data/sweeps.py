@@ -198,7 +198,9 @@ def _sweep_runs(
     config: SweepConfig,
 ) -> tuple[list[tuple[int, int]], list[str]]:
     """Index ranges of the sweeps: on the skin, moving along the scan axis, merged over short pauses."""
-    speed = np.linalg.norm(velocity, axis=1)
+    # The direction is judged in the surface plane: where the skin slopes, the probe rises or sinks while
+    # it sweeps, and the sweep goes on.
+    speed = np.hypot(velocity @ scan, velocity @ lateral)
     along = (np.abs(velocity @ scan) > ALONG_COSINE * speed) & (speed > MIN_SPEED_MM_S) & ~in_air
     runs: list[tuple[int, int]] = []
     for a, b in _runs(along):

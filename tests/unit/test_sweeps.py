@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -22,7 +23,17 @@ def _curved_skin(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.asarray(-(x**2) / (2 * 200.0) + 5 * np.sin(y / 40.0))
 
 
-def _synth_track(seed: int, preset_name: str = "paper", **changes: object) -> tuple[PoseTrack, object]:
+def _steep_skin(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The back rising at 45 degrees beyond y = 70 mm, at the far end of the sweeps."""
+    return np.asarray(np.clip(y - 70.0, 0.0, None))
+
+
+def _synth_track(
+    seed: int,
+    preset_name: str = "paper",
+    skin: Callable[[np.ndarray, np.ndarray], np.ndarray] = _curved_skin,
+    **changes: object,
+) -> tuple[PoseTrack, object]:
     preset = dataclasses.replace(get_preset(preset_name), **changes)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     plan = draw_sweep_plan(rng, preset)
@@ -30,7 +41,7 @@ def _synth_track(seed: int, preset_name: str = "paper", **changes: object) -> tu
     setup = draw_robot_setup(rng, preset, 11)
     t = np.arange(0.0, trajectory.duration_s, 1 / 250.0)
     samples = trajectory.sample(t)
-    position, quat = probe_poses_in_base(t, samples, setup, _curved_skin)
+    position, quat = probe_poses_in_base(t, samples, setup, skin)
     position = position + rng.normal(0, 0.05, position.shape)
     stamps = (1_700_000_000 * 10**9 + t * 1e9).astype(np.int64)
     return PoseTrack(stamps, stamps, position, quat, SOURCE), plan
@@ -48,6 +59,15 @@ def test_finds_eleven_sweeps_in_acquisition_order(seed: int) -> None:
     assert all(a.end_ns < b.start_ns for a, b in zip(layout.sweeps, layout.sweeps[1:], strict=False))
     serpentine = np.sign(plan.y_end_mm - plan.y_start_mm)  # type: ignore[attr-defined]
     assert [s.reversed_ for s in layout.sweeps] == list(serpentine != serpentine[0])
+
+
+def test_a_sweep_goes_on_where_the_skin_slopes() -> None:
+    track, plan = _synth_track(2, skin=_steep_skin)
+    layout = find_sweeps(track, SweepConfig())
+    extent = np.abs(plan.y_end_mm - plan.y_start_mm)  # type: ignore[attr-defined]
+    # Judged in 3-D, the climb turned the path off the scan axis and ended the sweeps there (0.7 of it).
+    lengths = np.array([s.length_mm for s in layout.sweeps])
+    assert np.all(lengths > extent), (lengths / extent).round(2)
 
 
 def test_axes_and_units_do_not_matter() -> None:
