@@ -65,7 +65,7 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
             for s in layout.sweeps
         )
         decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=clock_is_estimated(inputs))
-        sync = synchronise(inputs, decoded, layout, config)
+        sync = synchronise(inputs, decoded, layout, config, track=track)
     except SacrumDataError as error:
         problems.append(str(error))
         return Inspection(**{**found.__dict__, "problems": tuple(problems)})

@@ -150,7 +150,7 @@ def ingest_subject(
     # A bad sidecar is reported before the long decode, not after it.
     stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
     decoded = decode_frames(inputs, config.frame_size_hw, progress, measure_shift=clock_is_estimated(inputs))
-    sync = synchronise(inputs, decoded, layout, config, stamps)
+    sync = synchronise(inputs, decoded, layout, config, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = _check_pose_coverage(inputs, track, sync, valid, config)
     grid_config = GridConfig(config.cols, config.frames_per_bin, config.sampling, config.allow_repeat)
@@ -225,13 +225,15 @@ def synchronise(
     layout: SweepLayout,
     config: IngestConfig,
     stamps: np.ndarray | None = None,
+    track: PoseTrack | None = None,
 ) -> SyncResult:
-    """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's).
+    """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's;
+    `track`: the poses, which pin an image-motion estimate at the sweeps' edges).
 
     Recorded times are capture times; a known grabber latency moves them back to when the images were
     acquired. An image-motion estimate aligns what the frames show already.
     """
-    sync = _clock(inputs, decoded, layout, config, stamps)
+    sync = _clock(inputs, decoded, layout, config, stamps, track)
     latency_ms = (
         config.video_latency_ms if config.video_latency_ms is not None else inputs.session.video_latency_ms
     )
@@ -253,6 +255,7 @@ def _clock(
     layout: SweepLayout,
     config: IngestConfig,
     stamps: np.ndarray | None,
+    track: PoseTrack | None,
 ) -> SyncResult:
     pts = decoded.pts_ns
     if inputs.timestamps is not None:
@@ -271,7 +274,7 @@ def _clock(
         return sync_from_start(pts - pts[0], inputs.session.video_start_ns)
     motion_config = SyncConfig(accept_low_confidence=config.accept_sync)
     try:
-        return sync_from_motion(pts, decoded.motion, layout, motion_config, decoded.shift_px)
+        return sync_from_motion(pts, decoded.motion, layout, motion_config, decoded.shift_px, track)
     except SyncError as error:
         raise SyncError(f"'{inputs.frames}': {error}") from None
 

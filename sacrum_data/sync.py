@@ -11,6 +11,8 @@ from scipy.ndimage import median_filter
 from scipy.signal import correlate
 from scipy.spatial.transform import Rotation, Slerp
 
+from sacrum_data.anchors import find_anchors
+from sacrum_data.anchors import frame_times as anchor_frame_times
 from sacrum_data.errors import SyncError
 from sacrum_data.records import PoseTrack
 from sacrum_data.sweeps import SweepLayout
@@ -87,13 +89,21 @@ def sync_from_start(pts_ns: IntArray, video_start_ns: int) -> SyncResult:
 
 
 def restore_dropped_frames(pts_ns: IntArray, shift_px: FloatArray) -> tuple[IntArray, int]:
-    """Presentation times with the frames a constant-rate video lost put back in.
-
-    While the probe sweeps, the image slides by about the same step every frame; a step many times the
-    local mean means the grabber dropped frames there (a burst), and by how many.
+    """Presentation times with the frames a constant-rate video lost put back in (`find_bursts`).
 
     Returns:
         The corrected times (N,) and the number of dropped frames found.
+    """
+    missing = find_bursts(shift_px)
+    period = int(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0
+    return pts_ns + np.cumsum(missing) * period, int(missing.sum())
+
+
+def find_bursts(shift_px: FloatArray) -> IntArray:
+    """How many frames the grabber dropped just before each frame, where it dropped a burst (N,).
+
+    While the probe sweeps, the image slides by about the same step every frame; a step many times the
+    local mean means the grabber dropped frames there, and by how many.
     """
     step = np.abs(shift_px)
     kernel = np.ones(2 * BURST_CONTEXT + 1)
@@ -105,9 +115,8 @@ def restore_dropped_frames(pts_ns: IntArray, shift_px: FloatArray) -> tuple[IntA
     neighbours = np.maximum(np.roll(step, 1), np.roll(step, -1))
     steady = (local > 0.5 * typical) & (neighbours < 2.0 * local)
     burst = steady & (step > BURST_RATIO * local) & (step > BURST_MIN_PX)
-    missing = np.where(burst, np.round(step / np.maximum(local, 1e-9)) - 1, 0).astype(np.int64)
-    period = int(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0
-    return pts_ns + np.cumsum(missing) * period, int(missing.sum())
+    missing: IntArray = np.where(burst, np.round(step / np.maximum(local, 1e-9)) - 1, 0).astype(np.int64)
+    return missing
 
 
 def sync_from_motion(
@@ -116,14 +125,20 @@ def sync_from_motion(
     layout: SweepLayout,
     config: SyncConfig,
     shift_px: FloatArray | None = None,
+    track: PoseTrack | None = None,
 ) -> SyncResult:
     """Estimate frame times by matching image motion to the sweeps: moving images while sweeping, still ones
     in the pauses and in the air.
+
+    With the in-plane shifts and the pose track, the clock is pinned at every sweep's start and stop where
+    the image's slide matches the probe's travel (`find_anchors`); otherwise where the image starts and
+    stops changing (`edge_corrections`).
 
     Raises:
         SyncError: if the match is ambiguous or weak and low confidence is not accepted.
     """
     notes: list[str] = []
+    recorded_pts_ns = pts_ns
     if shift_px is not None:
         pts_ns, n_missing = restore_dropped_frames(pts_ns, shift_px)
         if n_missing:
@@ -150,20 +165,55 @@ def sync_from_motion(
     local = _local_offsets(image, robot, lag, layout, robot_t0, pts_ns[0])
     times_s, offsets_s = local if local[0].size else (np.array([0.0]), np.array([offset_s]))
     coarse = np.round(pts_ns + np.interp(pts_ns * 1e-9, times_s, offsets_s) * 1e9).astype(np.int64)
-    centres, corrections = edge_corrections(coarse, motion, layout)
-    if len(centres) >= 6:
-        # Sweep starts and stops pin the clock to about a frame; the box correlation above only finds
-        # the neighbourhood, biased by the image changing while the probe lands and lifts.
-        frame_time = coarse - np.round(np.interp(coarse, centres, corrections)).astype(np.int64)
-        times_s = centres * 1e-9
-        offsets_s = np.interp(centres, coarse, frame_time - pts_ns) * 1e-9
-        notes.append(f"refined at the starts and stops of {len(centres) // 2} sweeps")
-    else:
+    pinned = _pin_at_edges(recorded_pts_ns, pts_ns, coarse, motion, layout, shift_px, track)
+    if pinned is None:
         frame_time = coarse
+    else:
+        frame_time, times_s, offsets_s, note = pinned
+        notes.append(note)
     residual = _line_residual_ms(times_s, offsets_s)
     notes.append(f"per-sweep offsets span {np.ptp(offsets_s) * 1e3:.0f} ms (drops or drift)")
     offset_ns = int(frame_time[0] - pts_ns[0])
     return SyncResult(SyncMethod.IMAGE_MOTION, frame_time, offset_ns, residual, confidence, tuple(notes))
+
+
+def _pin_at_edges(
+    recorded_pts_ns: IntArray,
+    pts_ns: IntArray,
+    coarse: IntArray,
+    motion: FloatArray,
+    layout: SweepLayout,
+    shift_px: FloatArray | None,
+    track: PoseTrack | None,
+) -> tuple[IntArray, FloatArray, FloatArray, str] | None:
+    """Frame times pinned at the sweeps' starts and stops, and the (times, offsets) in s they rest on.
+
+    The box correlation finds only the neighbourhood, biased by the image changing while the probe
+    lands and lifts. Where the image slides with the probe, the slide pins the clock (`find_anchors`);
+    otherwise the image starting and stopping to change does, to about a frame (`edge_corrections`).
+    """
+    if shift_px is not None and track is not None:
+        # On the recorded times: anchors measure what the grabber lost between them, bursts say where.
+        lag = (coarse - recorded_pts_ns).astype(np.float64)
+        anchors = find_anchors(recorded_pts_ns, shift_px, track, layout, lag)
+        if len(anchors.time_ns) >= len(layout.sweeps):
+            frame_time = anchor_frame_times(recorded_pts_ns, anchors, find_bursts(shift_px))
+            note = (
+                f"pinned at {len(anchors.time_ns)} sweep starts and stops where the image's slide matches "
+                f"the probe's travel ({anchors.n_rejected} without a clear match)"
+            )
+            return frame_time, anchors.time_ns * 1e-9, anchors.lag_ns * 1e-9, note
+    centres, corrections = edge_corrections(coarse, motion, layout)
+    if len(centres) < 6:
+        return None
+    frame_time = coarse - np.round(np.interp(coarse, centres, corrections)).astype(np.int64)
+    offsets_s = np.interp(centres, coarse, frame_time - pts_ns) * 1e-9
+    return (
+        frame_time,
+        centres * 1e-9,
+        offsets_s,
+        f"refined at the starts and stops of {len(centres) // 2} sweeps",
+    )
 
 
 def edge_corrections(

@@ -107,14 +107,14 @@ def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
     }
     for sid in ("S01", "S02", "S03", "S04"):
         clock = json.loads((raw / "_truth" / sid / "subject.json").read_text())["clock"]
-        # Recorded timestamps and a given start time are capture times; an estimate from image motion
-        # aligns what the frames show, which the scanner acquired `latency` earlier.
-        expected = clock["video_start_ns"] - (
-            clock["latency_s"] * 1e9 if methods[sid] == "image-motion" else 0
-        )
-        # Known limit: the image-motion estimate is within about 1.5 frames here, not one.
-        tolerance = 2 * FRAME_NS if methods[sid] == "image-motion" else FRAME_NS
-        assert abs(subjects.loc[sid, "sync_offset_ns"] - expected) < tolerance, sid
+        expected = clock["video_start_ns"]
+        if methods[sid] == "image-motion":
+            # Recorded timestamps and a given start time are capture times; an estimate from image motion
+            # aligns what the frames show, which the scanner acquired earlier: the grabber's latency plus
+            # the time the scanner's image had been on screen when it was grabbed.
+            truth = pd.read_parquet(raw / "_truth" / sid / "frames.parquet")
+            expected += float(np.median(truth.acquisition_ns - truth.capture_ns))
+        assert abs(subjects.loc[sid, "sync_offset_ns"] - expected) < FRAME_NS, sid
 
 
 def test_dataset_validates_and_reingest_skips(ingested: tuple[Path, Path]) -> None:

@@ -68,6 +68,41 @@ def test_motion_sync_recovers_the_offset_within_a_frame(seed: int) -> None:
     assert result.confidence > 0.7
 
 
+def _image_slide(frames, shown, layout, seed: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """In-plane shifts as decode measures them: the image slides with the probe while it touches the skin
+    (1.4 px per mm along the sweeps), jumps when it lands, and stands still in the air."""
+    rng = np.random.default_rng(seed)
+    along = shown.y_mm * 1.4
+    shift = np.where(shown.contact > 0.99, np.diff(along, prepend=along[0]), 0.0)
+    shift += rng.normal(0, 0.05, len(shift))
+    landing = np.flatnonzero(np.diff((shown.contact > 0.5).astype(int)) == 1) + 1
+    shift[landing] = 6.0
+    shift[frames.is_duplicate] = 0.0
+    return shift
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_motion_sync_pinned_where_the_image_slides_with_the_probe_is_within_a_frame(seed: int) -> None:
+    track, frames, _, motion = _session(seed)
+    layout = find_sweeps(track, SweepConfig())
+    pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
+    shown = _session_trajectory(seed).sample(frames.acquisition_s)
+    shift = _image_slide(frames, shown, layout, seed)
+    result = sync_from_motion(pts, motion, layout, SyncConfig(), shift, track)
+    assert any("where the image's slide matches the probe's travel" in note for note in result.notes)
+    shown_ns = EPOCH + np.round(frames.acquisition_s * 1e9).astype(np.int64)
+    for sweep in layout.sweeps:
+        inside = (shown_ns >= sweep.start_ns) & (shown_ns <= sweep.end_ns)
+        # Each frame shows the scanner's latest image: up to one scanner period old, half on average.
+        error_ms = (result.frame_time_ns - shown_ns)[inside] * 1e-6
+        assert abs(np.median(error_ms)) < 1000 / 30, (sweep.row, np.median(error_ms))
+
+
+def _session_trajectory(seed: int):  # type: ignore[no-untyped-def]
+    preset = get_preset("paper")
+    return build_trajectory(draw_sweep_plan(np.random.default_rng(seed), preset), preset)
+
+
 def test_motion_sync_refuses_a_video_that_does_not_match() -> None:
     track, _, _, motion = _session(0)
     layout = find_sweeps(track, SweepConfig())

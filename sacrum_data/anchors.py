@@ -1,0 +1,186 @@
+"""Clock anchors: where the image's slide matches the probe's travel, at the starts and stops of sweeps.
+
+While the probe sweeps, the ultrasound image slides along the probe's axis by the distance the probe
+travels; while it dwells on the skin before and after a sweep, the image stands still. The lag at which
+the slide of the frames (summed phase-correlation shifts) best matches the probe's travel along the scan
+axis pins the video's clock at each sweep's start and stop to a few milliseconds. The slide is linear in
+the travel, so, unlike the amount of image change, it is not confused by the probe landing or lifting.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from sacrum_data.records import PoseTrack
+from sacrum_data.sweeps import SweepLayout
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+WINDOW_FRAMES = 6
+"""Slide and travel are compared over this many frames: a scanner slower or faster than the grabber
+makes single frames show 0, 1 or 2 scanner steps, a few frames together show the mean."""
+OUTSIDE_S = 0.5
+INSIDE_S = 1.5
+"""An edge is fitted on the frames from 0.5 s outside its sweep to 1.5 s into it: the ramp pins the
+time, the steady slide the scale (px per mm)."""
+SEARCH_S = 0.4
+"""How far from the coarse lag an anchor is searched."""
+STEP_NS = 1_000_000
+MIN_FIT = 0.9
+"""Share of the slide's variance that the travel must explain for an anchor to count."""
+JUMP_RATIO = 3.0
+EDGE_REACH_S = 1.0
+"""The probe's real start and stop are looked for this far outside the sweep the finder found."""
+SPEED_STEP_S = 0.02
+MIN_BURST_FRAMES = 3
+"""The grabber's bursts drop 5 frames or more; anchors closer than 3 frame periods saw single drops."""
+
+
+@dataclass(frozen=True)
+class ClockAnchors:
+    """Lags of the frames at sweep edges, (K,) each, in robot-time order."""
+
+    time_ns: FloatArray
+    """Robot-clock time of each anchor (a sweep's start or stop)."""
+    lag_ns: FloatArray
+    """Robot time minus presentation time of the frames there."""
+    fit: FloatArray
+    """Share of the slide's variance explained by the travel."""
+    n_rejected: int
+    """Edges without a clear match."""
+
+
+def find_anchors(
+    pts_ns: IntArray, shift_px: FloatArray, track: PoseTrack, layout: SweepLayout, coarse_lag_ns: FloatArray
+) -> ClockAnchors:
+    """Pin the clock at every sweep's start and stop.
+
+    Args:
+        pts_ns: (N,) presentation times as recorded.
+        shift_px: (N,) in-plane shift of each frame from the one before, along the probe's axis.
+        track: The probe poses.
+        layout: The sweeps found in them.
+        coarse_lag_ns: (N,) a first estimate of each frame's lag, within `SEARCH_S` of the truth.
+    """
+    slide = np.cumsum(_without_jumps(shift_px))
+    travel = (track.timestamp_ns.astype(np.float64), track.position_mm @ layout.scan_axis)
+    edges = []
+    for sweep in layout.sweeps:
+        start_ns, stop_ns = _travel_edges(travel, sweep.start_ns, sweep.end_ns)
+        edges += [(start_ns, OUTSIDE_S, INSIDE_S), (stop_ns, INSIDE_S, OUTSIDE_S)]
+    anchors = _match_edges(pts_ns, slide, travel, edges, coarse_lag_ns)
+    if len(anchors.time_ns) >= 2:
+        # Again around the lags found: edges the coarse lag missed by more than the search come within it.
+        better = np.interp(pts_ns.astype(np.float64), anchors.time_ns - anchors.lag_ns, anchors.lag_ns)
+        anchors = _match_edges(pts_ns, slide, travel, edges, better)
+    return anchors
+
+
+def _travel_edges(travel: tuple[FloatArray, FloatArray], start_ns: int, end_ns: int) -> tuple[float, float]:
+    """When the probe really starts and stops travelling along the scan axis around a sweep.
+
+    The sweep finder ends a sweep where the path turns off the scan axis (a skin slope): the probe
+    may travel on for a while, and the image slides with it.
+    """
+    t = np.arange(start_ns - EDGE_REACH_S * 1e9, end_ns + EDGE_REACH_S * 1e9, SPEED_STEP_S * 1e9)
+    speed = np.abs(np.gradient(np.interp(t, *travel), SPEED_STEP_S))
+    inside = (t >= start_ns) & (t <= end_ns)
+    fast = speed > 0.5 * float(np.median(speed[inside]))
+    middle = int(np.searchsorted(t, (start_ns + end_ns) / 2))
+    slow_before = np.flatnonzero(~fast[:middle])
+    slow_after = np.flatnonzero(~fast[middle:])
+    first = slow_before[-1] + 1 if slow_before.size else 0
+    last = middle + slow_after[0] - 1 if slow_after.size else len(t) - 1
+    return float(t[first]), float(t[last])
+
+
+def _without_jumps(shift_px: FloatArray) -> FloatArray:
+    """Shifts with the jumps of the probe landing on and lifting off the skin set to 0.
+
+    A sweep slides the image by about the same step every frame (twice that where the grabber skipped a
+    scanner image); a step beyond `JUMP_RATIO` times the typical one is the image changing, not sliding.
+    """
+    step = np.abs(shift_px)
+    sliding = step > 0.2
+    typical = float(np.median(step[sliding])) if sliding.any() else 0.0
+    return np.where(step > JUMP_RATIO * typical, 0.0, shift_px)
+
+
+def _match_edges(
+    pts_ns: IntArray,
+    slide: FloatArray,
+    travel: tuple[FloatArray, FloatArray],
+    edges: list[tuple[float, float, float]],
+    lag_ns: FloatArray,
+) -> ClockAnchors:
+    """Match every edge (robot time, s outside before, s after) around the frames' lags `lag_ns` (N,)."""
+    robot_time = pts_ns + lag_ns
+    found: list[tuple[float, float, float]] = []
+    for edge_ns, before_s, after_s in edges:
+        near = np.flatnonzero(
+            (robot_time >= edge_ns - before_s * 1e9) & (robot_time <= edge_ns + after_s * 1e9)
+        )
+        near = near[near >= WINDOW_FRAMES]
+        if near.size < 2 * WINDOW_FRAMES:
+            continue
+        match = _match_edge(pts_ns, slide, travel, near, float(np.median(lag_ns[near])))
+        if match is not None:
+            found.append((edge_ns, *match))
+    rows = np.array(found).reshape(-1, 3)
+    return ClockAnchors(rows[:, 0], rows[:, 1], rows[:, 2], len(edges) - len(found))
+
+
+def frame_times(pts_ns: IntArray, anchors: ClockAnchors, missing: IntArray) -> IntArray:
+    """Robot-clock times of the frames: the lag interpolated between anchors, held beyond them.
+
+    Between two anchors that differ by a burst's worth of frames, the lag steps from one to the other at
+    the first burst of dropped frames that the image shifts show there (`missing`, (N,): frames lost
+    before each); elsewhere what was lost (single drops, which the image does not show) is spread over
+    the interval.
+    """
+    at_pts = anchors.time_ns - anchors.lag_ns
+    lag = np.interp(pts_ns.astype(np.float64), at_pts, anchors.lag_ns)
+    period = float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
+    for k in range(1, len(at_pts)):
+        inside = np.flatnonzero((pts_ns > at_pts[k - 1]) & (pts_ns < at_pts[k]))
+        bursts = inside[missing[inside] > 0]
+        if bursts.size == 0 or anchors.lag_ns[k] - anchors.lag_ns[k - 1] < MIN_BURST_FRAMES * period:
+            continue
+        lag[inside] = np.where(inside < bursts[0], anchors.lag_ns[k - 1], anchors.lag_ns[k])
+    return np.round(pts_ns + lag).astype(np.int64)
+
+
+def _match_edge(
+    pts_ns: IntArray,
+    slide: FloatArray,
+    travel: tuple[FloatArray, FloatArray],
+    frames: IntArray,
+    base_lag_ns: float,
+) -> tuple[float, float] | None:
+    """The lag (ns) at which the frames' slide over `WINDOW_FRAMES` best matches the probe's travel over
+    the same span, and the share of variance it explains; None if unclear or at the search's border."""
+    moved = slide[frames] - slide[frames - WINDOW_FRAMES]
+    moved = moved - moved.mean()
+    lags = base_lag_ns + np.arange(-SEARCH_S * 1e9, SEARCH_S * 1e9 + 1, STEP_NS)
+    now = pts_ns[frames][None, :] + lags[:, None]
+    then = pts_ns[frames - WINDOW_FRAMES][None, :] + lags[:, None]
+    travelled = np.interp(now, *travel) - np.interp(then, *travel)
+    travelled -= travelled.mean(axis=1, keepdims=True)
+    # Least squares of moved ~ scale * travelled for every lag: the residual is what the scale leaves.
+    power = np.einsum("ij,ij->i", travelled, travelled)
+    cross = travelled @ moved
+    total = float(moved @ moved)
+    if total <= 0:
+        return None
+    explained = np.where(power > 0, cross**2 / np.maximum(power, 1e-12), 0.0) / total
+    best = int(np.argmax(explained))
+    if best < 2 or best > len(lags) - 3 or explained[best] < MIN_FIT:
+        return None
+    y0, y1, y2 = explained[best - 1 : best + 2]
+    curvature = y0 - 2 * y1 + y2
+    step = 0.5 * (y0 - y2) / curvature if curvature < 0 else 0.0
+    return float(lags[best] + step * STEP_NS), float(explained[best])
