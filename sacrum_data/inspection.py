@@ -5,15 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sacrum_data.decode import decode_frames
+from sacrum_data.decode import DecodedFrames, decode_frames
 from sacrum_data.discover import FrameSourceKind, SubjectInputs, discover_subject
-from sacrum_data.errors import SacrumDataError
+from sacrum_data.errors import SacrumDataError, SyncError
 from sacrum_data.pipeline import IngestConfig, clock_is_estimated, read_track, sweep_config, synchronise
-from sacrum_data.records import PoseCandidate
+from sacrum_data.records import PoseCandidate, PoseTrack
 from sacrum_data.sources.bags import open_recording
 from sacrum_data.sources.poses import find_pose_candidates
 from sacrum_data.sources.video import probe_video
-from sacrum_data.sweeps import find_sweeps
+from sacrum_data.sweeps import SweepLayout, find_sweeps
+from sacrum_data.sync import SyncConfig, SyncResult, image_delay_ms, sync_from_motion
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,8 @@ class Inspection:
     sweeps: tuple[str, ...] = ()
     sync: str = ""
     crop: str = ""
+    latency: str = ""
+    """With recorded frame times: how much earlier image motion puts the images (the grabber's latency)."""
     problems: tuple[str, ...] = field(default=())
 
 
@@ -64,8 +67,11 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
             f"{(s.end_ns - s.start_ns) * 1e-9:.1f} s{' (reversed)' if s.reversed_ else ''}"
             for s in layout.sweeps
         )
-        decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=clock_is_estimated(inputs))
+        with_video_times = inputs.timestamps is not None
+        measure_shift = clock_is_estimated(inputs) or with_video_times
+        decoded = decode_frames(inputs, config.frame_size_hw, measure_shift=measure_shift)
         sync = synchronise(inputs, decoded, layout, config, track=track)
+        latency = _describe_latency(decoded, layout, track, sync) if with_video_times else ""
     except SacrumDataError as error:
         problems.append(str(error))
         return Inspection(**{**found.__dict__, "problems": tuple(problems)})
@@ -80,6 +86,25 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
         f"{sync.method.value}: offset {sync.offset_ns * 1e-9:.3f} s, residual {sync.residual_ms:.1f} ms, "
         f"confidence {sync.confidence:.2f}" + "".join(f"; {n}" for n in sync.notes),
         f"{decoded.crop} ({'detected' if decoded.crop_detected else 'from session.yaml'})",
+        latency,
+    )
+
+
+def _describe_latency(decoded: DecodedFrames, layout: SweepLayout, track: PoseTrack, sync: SyncResult) -> str:
+    """The image-motion estimate beside the recorded frame times, which stay the ones ingest uses."""
+    try:
+        estimate = sync_from_motion(
+            decoded.pts_ns, decoded.motion, layout, SyncConfig(), decoded.shift_px, track
+        )
+    except SyncError as error:
+        return f"not estimated from image motion ({error})"
+    delay_ms = image_delay_ms(sync, estimate, layout)
+    if delay_ms is None:
+        return "not estimated: the image does not slide with the probe"
+    return (
+        f"image motion puts the images {delay_ms:.0f} ms before the frames' times (the grabber's latency "
+        f"plus how long the scanner's image was on screen); video_latency_ms: {delay_ms:.0f} in "
+        "session.yaml would move the frames there"
     )
 
 

@@ -25,6 +25,7 @@ GRID_S = 0.005
 """Resolution of the motion signals that are correlated (5 ms, a sixth of a frame at 30 fps)."""
 EDGE_S = 2.0
 LOCAL_SEARCH_S = 0.5
+SLIDE_NOTE = "where the image's slide matches the probe's travel"
 BURST_CONTEXT = 15
 """Frames each side whose mean step is the local step."""
 BURST_RATIO = 4.0
@@ -177,6 +178,23 @@ def sync_from_motion(
     return SyncResult(SyncMethod.IMAGE_MOTION, frame_time, offset_ns, residual, confidence, tuple(notes))
 
 
+def image_delay_ms(recorded: SyncResult, estimated: SyncResult, layout: SweepLayout) -> float | None:
+    """How long before their recorded times the frames' images were acquired, by an image-motion estimate.
+
+    The median, over the frames inside sweeps, of recorded minus estimated time: the grabber's latency
+    plus how long the scanner's image had been on screen (half its frame period on average). None when
+    the estimate was not pinned by the image's slide (the motion edges are good to a frame, not better).
+    """
+    if not any(SLIDE_NOTE in note for note in estimated.notes):
+        return None
+    inside = np.zeros(len(estimated.frame_time_ns), dtype=bool)
+    for sweep in layout.sweeps:
+        inside |= (estimated.frame_time_ns >= sweep.start_ns) & (estimated.frame_time_ns <= sweep.end_ns)
+    if not inside.any():
+        return None
+    return float(np.median(recorded.frame_time_ns[inside] - estimated.frame_time_ns[inside])) * 1e-6
+
+
 def _pin_at_edges(
     recorded_pts_ns: IntArray,
     pts_ns: IntArray,
@@ -199,8 +217,8 @@ def _pin_at_edges(
         if len(anchors.time_ns) >= len(layout.sweeps):
             frame_time = anchor_frame_times(recorded_pts_ns, anchors, find_bursts(shift_px))
             note = (
-                f"pinned at {len(anchors.time_ns)} sweep starts and stops where the image's slide matches "
-                f"the probe's travel ({anchors.n_rejected} without a clear match)"
+                f"pinned at {len(anchors.time_ns)} sweep starts and stops {SLIDE_NOTE} "
+                f"({anchors.n_rejected} without a clear match)"
             )
             return frame_time, anchors.time_ns * 1e-9, anchors.lag_ns * 1e-9, note
     centres, corrections = edge_corrections(coarse, motion, layout)

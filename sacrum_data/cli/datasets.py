@@ -40,6 +40,8 @@ def inspect(
             if found.sync:
                 typer.echo(f"  clock: {found.sync}")
                 typer.echo(f"  crop: {found.crop}")
+            if found.latency:
+                typer.echo(f"  latency: {found.latency}")
             for problem in found.problems:
                 typer.secho(f"  problem: {problem}", fg=typer.colors.RED)
             failed |= bool(found.problems)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from rosbags.highlevel import AnyReader
 from typer.testing import CliRunner, Result
@@ -417,6 +418,15 @@ def test_inspect_good_subject(good_raw: Path) -> None:
     assert re.search(candidate, result.output), result.output
     assert len(re.findall(r"^  sweep row \d+: ", result.output, flags=re.MULTILINE)) == 11, result.output
     assert "problem" not in result.output
+    # Beside the sidecar's times, what image motion says of the grabber's latency (the truth: how long
+    # before its capture each frame's image was acquired).
+    found = re.search(
+        r"latency: image motion puts the images (-?\d+) ms before the frames' times", result.output
+    )
+    assert found, result.output
+    truth = pd.read_parquet(good_raw / "_truth" / "S01" / "frames.parquet")
+    expected_ms = np.median(truth.capture_ns - truth.acquisition_ns) * 1e-6
+    assert abs(int(found[1]) - expected_ms) < 10, (found[1], expected_ms)
 
 
 def test_inspect_bad_subject(case: Case) -> None:
