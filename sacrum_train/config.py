@@ -81,14 +81,14 @@ class DQNConfig(NetConfig):
     tune_stop_threshold: bool = _doc(
         "MS-DQN: after training, take the stop threshold with the best median validation reachability.", True
     )
-    augment_shift: int = _doc("Random shift of replayed frames, pixels (DrQ; 0: none; the authors: none).", 4)
+    augment_shift: int = _doc("Random shift of replayed frames, pixels (DrQ; 0: none; the authors: none).", 8)
     augment_intensity: float = _doc(
         "Random gain (1 +- x) and gamma (exp(+- x)) of replayed frames (0: none; the authors: none).", 0.0
     )
     mirror_sweeps: bool = _doc(
         "Train also on every train subject mirrored across the midline (sweeps reversed): left and right "
         "look alike in paramedian images, so the side must come from memory (the authors: no).",
-        False,
+        True,
     )
 
 

@@ -241,7 +241,7 @@ def test_intensity_jitter_keeps_range_and_treats_a_history_alike() -> None:
     assert float(ratio.std()) > 0.05  # each observation its own gain
 
 
-@pytest.mark.parametrize("change", [{"mirror_sweeps": True}, {"augment_intensity": 0.3}])
+@pytest.mark.parametrize("change", [{"mirror_sweeps": False}, {"augment_intensity": 0.3}])
 def test_the_augmentations_change_the_run_and_repeat_with_the_seed(
     tmp_path: Path, data: GridData, straight: RunFolder, change: dict[str, object]
 ) -> None:
