@@ -7,12 +7,13 @@ from image motion (no timestamps sidecar, no video_start_ns) is decoded once (ca
 its clock estimated as ingest does, and its frames placed and sampled into bins. `--all` also takes
 the subjects with a sidecar, ignoring it. Printed per subject:
 
-- offset: estimated minus true robot-clock time of the video's first frame, ms and frames (1/30 s).
-  An image-motion estimate aligns what the frames show, so its truth is when the first frame's image
-  was acquired: its capture time less the grabber's latency and less the time the scanner's image had
-  been on screen when it was grabbed (on average half the scanner's frame period); `-latency only`
-  leaves the latter out. Frames the grabber dropped before the first sweep (`pre-drops`, from the
-  truth) cannot be seen in the images: each makes the estimate one frame late at the video's start.
+- offset: estimated minus true robot-clock time of the frame the offset is given at (the first frame
+  timed inside the first sweep, `SyncResult.offset_frame`), ms and frames (1/30 s). An image-motion
+  estimate aligns what the frames show, so the truth of a frame's time is when its image was acquired:
+  its capture time less the grabber's latency and less the time the scanner's image had been on screen
+  when it was grabbed (on average half the scanner's frame period); `-latency only` leaves the latter
+  out. `at start`: the same at the video's first frame, which frames the grabber dropped before the
+  offset frame (`pre-drops`, from the truth) make one frame late each: no image shows them.
 - worst sweep: the largest median error of the frame times over the frames of one sweep, ms.
 - frame error: median and 95th percentile of |frame time - true time| over the frames inside sweeps,
   ms (true time: capture less latency less half the scanner's frame period).
@@ -56,9 +57,11 @@ class Accuracy:
     """One subject's estimate against its truth."""
 
     subject_id: str
+    offset_frame: int
     offset_ms: float
     offset_latency_only_ms: float
-    dropped_before_first_sweep: int
+    start_offset_ms: float
+    dropped_before_offset_frame: int
     worst_sweep_ms: float
     frame_error_ms: float
     frame_error_p95_ms: float
@@ -96,16 +99,20 @@ def measure(folder: Path, truth_root: Path, cache: Path) -> Accuracy:
     )
     truth = pd.read_parquet(truth_root / inputs.subject_id / "frames.parquet")
     clock = json.loads((truth_root / inputs.subject_id / "subject.json").read_text())["clock"]
-    delay_ns = clock["latency_s"] * 1e9 + 0.5e9 / clock["scanner_rate_hz"]
-    offset_ns = sync.offset_ns - (clock["video_start_ns"] - delay_ns)
+    hold_ns = 0.5e9 / clock["scanner_rate_hz"]
+    shown_ns = truth.capture_ns.to_numpy() - clock["latency_s"] * 1e9 - hold_ns
+    error_ms = (sync.frame_time_ns - shown_ns) * 1e-6
+    frame = sync.offset_frame
+    # The offset is the frame's time less its presentation time, so its error is the frame's time error.
+    assert sync.offset_ns == sync.frame_time_ns[frame] - motion.pts_ns[frame]
     sweep = truth.sweep.to_numpy()
-    error_ms = (sync.frame_time_ns - (truth.capture_ns.to_numpy() - delay_ns)) * 1e-6
-    first = np.searchsorted(truth.acquisition_ns.to_numpy(), layout.sweeps[0].start_ns)
     return Accuracy(
         inputs.subject_id,
-        offset_ns * 1e-6,
-        (offset_ns - 0.5e9 / clock["scanner_rate_hz"]) * 1e-6,
-        int(truth.dropped_before.to_numpy()[:first].sum()),
+        frame,
+        float(error_ms[frame]),
+        float(error_ms[frame]) - hold_ns * 1e-6,
+        float(error_ms[0]),
+        int(truth.dropped_before.to_numpy()[: frame + 1].sum()),
         max((float(np.median(error_ms[sweep == row])) for row in range(len(layout.sweeps))), key=abs),
         float(np.median(np.abs(error_ms[sweep >= 0]))),
         float(np.percentile(np.abs(error_ms[sweep >= 0]), 95)),
@@ -153,25 +160,28 @@ def main() -> None:
         and (args.all or not any(f.glob("*.timestamps.csv")))
     ]
     print(
-        f"{'subject':8} {'offset ms':>9} {'frames':>6} {'-latency only':>13} {'pre-drops':>9} "
-        f"{'worst sweep':>11} {'median':>6} {'p95':>6} {'in bin':>7} {'conf':>5}"
+        f"{'subject':8} {'frame':>5} {'offset ms':>9} {'frames':>6} {'-latency only':>13} {'at start':>8} "
+        f"{'pre-drops':>9} {'worst sweep':>11} {'median':>6} {'p95':>6} {'in bin':>7} {'conf':>5}"
     )
     results = []
     for folder in folders:
         a = measure(folder, args.raw / "_truth", args.cache)
         results.append(a)
         print(
-            f"{a.subject_id:8} {a.offset_ms:9.1f} {a.offset_ms / FRAME_MS:6.2f} "
-            f"{a.offset_latency_only_ms:13.1f} {a.dropped_before_first_sweep:9d} {a.worst_sweep_ms:11.1f} "
-            f"{a.frame_error_ms:6.1f} {a.frame_error_p95_ms:6.1f} {a.in_bin:7.1%} {a.confidence:5.2f}",
+            f"{a.subject_id:8} {a.offset_frame:5d} {a.offset_ms:9.1f} {a.offset_ms / FRAME_MS:6.2f} "
+            f"{a.offset_latency_only_ms:13.1f} {a.start_offset_ms:8.1f} {a.dropped_before_offset_frame:9d} "
+            f"{a.worst_sweep_ms:11.1f} {a.frame_error_ms:6.1f} {a.frame_error_p95_ms:6.1f} {a.in_bin:7.1%} "
+            f"{a.confidence:5.2f}",
             flush=True,
         )
     within = sum(abs(a.offset_ms) < FRAME_MS for a in results)
     worst = max(abs(a.offset_ms) for a in results)
+    at_start = sum(abs(a.start_offset_ms) < FRAME_MS for a in results)
     sweeps_within = sum(abs(a.worst_sweep_ms) < FRAME_MS for a in results)
     in_bin = sum(a.in_bin >= 0.98 for a in results)
     print(
-        f"offset within one frame: {within} of {len(results)} (worst {worst:.1f} ms); every sweep within "
+        f"offset within one frame: {within} of {len(results)} (worst {worst:.1f} ms; at the video's start "
+        f"{at_start}); every sweep within "
         f"one frame: {sweeps_within}; >= 98 % in their true bin: {in_bin} "
         f"(lowest {min(a.in_bin for a in results):.1%})"
     )

@@ -83,7 +83,8 @@ def inspect_subject(folder: Path, config: IngestConfig | None = None) -> Inspect
         video,
         len(decoded.images),
         sweeps,
-        f"{sync.method.value}: offset {sync.offset_ns * 1e-9:.3f} s, residual {sync.residual_ms:.1f} ms, "
+        f"{sync.method.value}: offset {sync.offset_ns * 1e-9:.3f} s at frame {sync.offset_frame} (the "
+        f"first in the first sweep), residual {sync.residual_ms:.1f} ms, "
         f"confidence {sync.confidence:.2f}" + "".join(f"; {n}" for n in sync.notes),
         f"{decoded.crop} ({'detected' if decoded.crop_detected else 'from session.yaml'})",
         latency,

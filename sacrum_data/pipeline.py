@@ -43,6 +43,7 @@ from sacrum_data.sync import (
     SyncConfig,
     SyncMethod,
     SyncResult,
+    clock_offset,
     interpolate_poses,
     sync_from_motion,
     sync_from_start,
@@ -239,13 +240,11 @@ def synchronise(
     )
     if not latency_ms or sync.method == SyncMethod.IMAGE_MOTION:
         return sync
-    shift = round(latency_ms * 1e6)
+    frame_time = sync.frame_time_ns - round(latency_ms * 1e6)
+    frame, offset = clock_offset(decoded.pts_ns, frame_time, layout)
     note = f"frames acquired {latency_ms:g} ms before their recorded times (video_latency_ms)"
     return replace(
-        sync,
-        frame_time_ns=sync.frame_time_ns - shift,
-        offset_ns=sync.offset_ns - shift,
-        notes=(*sync.notes, note),
+        sync, frame_time_ns=frame_time, offset_ns=offset, offset_frame=frame, notes=(*sync.notes, note)
     )
 
 
@@ -265,13 +264,13 @@ def _clock(
                 f"'{inputs.timestamps}' has {len(stamps)} timestamps but '{inputs.frames.name}' decodes "
                 f"to {len(pts)} frames; regenerate the sidecar or remove it to estimate the clock."
             )
-        return sync_from_timestamps(pts, stamps, SyncMethod.TIMESTAMPS)
+        return sync_from_timestamps(pts, stamps, SyncMethod.TIMESTAMPS, layout)
     if inputs.frame_kind == FrameSourceKind.BAG:
-        return sync_from_timestamps(pts, pts, SyncMethod.BAG_FRAMES)
+        return sync_from_timestamps(pts, pts, SyncMethod.BAG_FRAMES, layout)
     if inputs.frame_kind == FrameSourceKind.PNG:
-        return sync_from_timestamps(pts, pts, SyncMethod.TIMESTAMPS)
+        return sync_from_timestamps(pts, pts, SyncMethod.TIMESTAMPS, layout)
     if inputs.session.video_start_ns is not None:
-        return sync_from_start(pts - pts[0], inputs.session.video_start_ns)
+        return sync_from_start(pts, inputs.session.video_start_ns, layout)
     motion_config = SyncConfig(accept_low_confidence=config.accept_sync)
     try:
         return sync_from_motion(pts, decoded.motion, layout, motion_config, decoded.shift_px, track)

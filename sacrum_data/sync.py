@@ -64,7 +64,11 @@ class SyncResult:
     frame_time_ns: IntArray
     """(N,) robot-clock time of every frame."""
     offset_ns: int
-    """Robot-clock time of the video's presentation time 0."""
+    """Robot-clock time minus presentation time at frame `offset_frame`, the first frame timed inside the
+    first sweep: what times the frames that go into bins. Frames lost before it (the grabber dropping
+    frames while the probe is in the air, which no image shows) make earlier frames' offsets differ."""
+    offset_frame: int
+    """Index of the frame `offset_ns` is given at (`clock_offset`)."""
     residual_ms: float
     """Spread of the frame times around one constant offset (jitter, drift, drops)."""
     confidence: float
@@ -72,21 +76,44 @@ class SyncResult:
     notes: tuple[str, ...] = ()
 
 
-def sync_from_timestamps(pts_ns: IntArray, stamps_ns: IntArray, method: SyncMethod) -> SyncResult:
+def clock_offset(pts_ns: IntArray, frame_time_ns: IntArray, layout: SweepLayout) -> tuple[int, int]:
+    """The frame a clock's offset is given at, and the offset there (robot time minus presentation time).
+
+    The frame is the first one timed inside the first sweep (frame 0 if none is). Offsets differ along a
+    video where the grabber dropped frames (constant-rate presentation times): the offset at the video's
+    first frame may be frames off for every frame that goes into a bin, this one is not.
+
+    Args:
+        pts_ns: (N,) presentation times as decoded.
+        frame_time_ns: (N,) the frames' robot-clock times.
+        layout: The sweeps, on the robot clock.
+    """
+    first = layout.sweeps[0]
+    inside = np.flatnonzero((frame_time_ns >= first.start_ns) & (frame_time_ns <= first.end_ns))
+    index = int(inside[0]) if inside.size else 0
+    return index, int(frame_time_ns[index] - pts_ns[index])
+
+
+def sync_from_timestamps(
+    pts_ns: IntArray, stamps_ns: IntArray, method: SyncMethod, layout: SweepLayout
+) -> SyncResult:
     """Frames that came with their own robot-clock timestamps (sidecar file or bag messages)."""
     if len(stamps_ns) != len(pts_ns):
         raise SyncError(f"{len(stamps_ns)} timestamps for {len(pts_ns)} video frames.")
-    offsets = stamps_ns - pts_ns
-    # The first frame's time, not a median: with dropped frames (constant-rate presentation times and
-    # true capture times) the offsets grow along the video, and the spread is reported as the residual.
-    offset = int(offsets[0])
+    frame_time = stamps_ns.astype(np.int64)
+    offsets = frame_time - pts_ns
+    # With dropped frames (constant-rate presentation times and true capture times) the offsets grow
+    # along the video; the spread is reported as the residual.
+    frame, offset = clock_offset(pts_ns, frame_time, layout)
     residual = float(np.sqrt(np.mean((offsets - np.median(offsets)).astype(np.float64) ** 2)) * 1e-6)
-    return SyncResult(method, stamps_ns.astype(np.int64), offset, residual, 1.0)
+    return SyncResult(method, frame_time, offset, frame, residual, 1.0)
 
 
-def sync_from_start(pts_ns: IntArray, video_start_ns: int) -> SyncResult:
-    """Frames timed by a known start time of the video on the robot clock."""
-    return SyncResult(SyncMethod.SESSION_START, pts_ns + video_start_ns, video_start_ns, 0.0, 1.0)
+def sync_from_start(pts_ns: IntArray, video_start_ns: int, layout: SweepLayout) -> SyncResult:
+    """Frames timed by a known robot-clock time of the video's first frame."""
+    frame_time = pts_ns - pts_ns[0] + video_start_ns
+    frame, offset = clock_offset(pts_ns, frame_time, layout)
+    return SyncResult(SyncMethod.SESSION_START, frame_time, offset, frame, 0.0, 1.0)
 
 
 def restore_dropped_frames(pts_ns: IntArray, shift_px: FloatArray) -> tuple[IntArray, int]:
@@ -174,8 +201,8 @@ def sync_from_motion(
         notes.append(note)
     residual = _line_residual_ms(times_s, offsets_s)
     notes.append(f"per-sweep offsets span {np.ptp(offsets_s) * 1e3:.0f} ms (drops or drift)")
-    offset_ns = int(frame_time[0] - pts_ns[0])
-    return SyncResult(SyncMethod.IMAGE_MOTION, frame_time, offset_ns, residual, confidence, tuple(notes))
+    frame, offset = clock_offset(recorded_pts_ns, frame_time, layout)
+    return SyncResult(SyncMethod.IMAGE_MOTION, frame_time, offset, frame, residual, confidence, tuple(notes))
 
 
 def image_delay_ms(recorded: SyncResult, estimated: SyncResult, layout: SweepLayout) -> float | None:

@@ -27,8 +27,10 @@ def print_ingest_summary(result: IngestResult) -> None:
                 f"{r.sync.confidence:.2f}",
             )
         console.print(table)
-        console.print("video start: relative to the first pose; residual: spread around one offset")
-        console.print("video start: relative to the first pose; residual: spread around one offset")
+        console.print(
+            "video start: presentation time 0 on the robot clock by the offset at the first sweep's first "
+            "frame, relative to the first pose; residual: spread around one offset"
+        )
         for r in result.reports:
             for note in r.notes:
                 console.print(f"  {r.subject_id}: {note}", highlight=False)

@@ -154,7 +154,10 @@ SUBJECTS = TableSpec(
         ),
         _f("sync_method", pa.string(), "How video and robot clocks were aligned (e.g. timestamps, motion)."),
         _f(
-            "sync_offset_ns", pa.int64(), "Offset from video to robot clock, ns; null if none.", nullable=True
+            "sync_offset_ns",
+            pa.int64(),
+            "Robot-clock minus presentation time of the first frame in the first sweep, ns; null if none.",
+            nullable=True,
         ),
         _f("sync_residual_ms", pa.float64(), "Residual of the clock alignment, ms.", nullable=True),
         _f("sync_confidence", pa.float64(), "Confidence of the clock alignment, 0..1.", nullable=True),

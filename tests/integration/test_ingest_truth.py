@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -97,7 +98,7 @@ def test_a_known_latency_moves_frames_to_where_they_were_acquired(ingested: tupl
 def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
     raw, grids = ingested
     subjects = open_dataset(grids).subjects.set_index("subject_id")
-    methods = subjects.sync_method.to_dict()
+    methods, offsets = subjects.sync_method.to_dict(), subjects.sync_offset_ns.to_dict()
     assert methods == {
         "S01": "timestamps-csv",
         "S02": "image-motion",
@@ -106,15 +107,23 @@ def test_clock_offsets_match_the_truth(ingested: tuple[Path, Path]) -> None:
         "S05": "timestamps-csv",
     }
     for sid in ("S01", "S02", "S03", "S04"):
+        # The offset is given at the first frame timed inside the first sweep; inspect names it.
+        result = runner.invoke(app, ["inspect", str(raw / sid)])
+        found = re.search(r"offset (-?\d+\.\d+) s at frame (\d+) ", result.output)
+        assert found, result.output
+        offset_ns, frame = int(offsets[sid]), int(found[2])
+        assert abs(float(found[1]) * 1e9 - offset_ns) < 1e6, sid
+        truth = pd.read_parquet(raw / "_truth" / sid / "frames.parquet").set_index("frame_index")
         clock = json.loads((raw / "_truth" / sid / "subject.json").read_text())["clock"]
-        expected = clock["video_start_ns"]
+        # Recorded timestamps and a given start time are capture times; an estimate from image motion
+        # aligns what the frames show, which the scanner acquired earlier: the grabber's latency plus the
+        # time the scanner's image had been on screen when it was grabbed (half its period on average).
+        shown_ns = float(truth.capture_ns.loc[frame])
         if methods[sid] == "image-motion":
-            # Recorded timestamps and a given start time are capture times; an estimate from image motion
-            # aligns what the frames show, which the scanner acquired earlier: the grabber's latency plus
-            # the time the scanner's image had been on screen when it was grabbed.
-            truth = pd.read_parquet(raw / "_truth" / sid / "frames.parquet")
-            expected += float(np.median(truth.acquisition_ns - truth.capture_ns))
-        assert abs(subjects.loc[sid, "sync_offset_ns"] - expected) < FRAME_NS, sid
+            shown_ns -= clock["latency_s"] * 1e9 + 0.5e9 / clock["scanner_rate_hz"]
+        # synth writes constant-rate video: frame k's presentation time is k / 30 s.
+        expected = shown_ns - frame * FRAME_NS
+        assert abs(offset_ns - expected) < FRAME_NS, (sid, frame, (offset_ns - expected) * 1e-6)
 
 
 def test_dataset_validates_and_reingest_skips(ingested: tuple[Path, Path]) -> None:

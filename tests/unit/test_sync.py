@@ -10,10 +10,11 @@ from scipy.spatial.transform import Rotation
 
 from sacrum_data.errors import SyncError
 from sacrum_data.records import PoseCandidate, PoseKind, PoseTrack
-from sacrum_data.sweeps import SweepConfig, find_sweeps
+from sacrum_data.sweeps import Sweep, SweepConfig, SweepLayout, find_sweeps
 from sacrum_data.sync import (
     SyncConfig,
     SyncMethod,
+    clock_offset,
     interpolate_poses,
     sync_from_motion,
     sync_from_start,
@@ -112,17 +113,37 @@ def test_motion_sync_refuses_a_video_that_does_not_match() -> None:
         sync_from_motion(pts, noise, layout, SyncConfig())
 
 
+def _one_sweep(start_ns: int, end_ns: int) -> SweepLayout:
+    path = np.array([0.0, 100.0])
+    sweep = Sweep(0, start_ns, end_ns, 0.0, 100.0, False, path, path, np.zeros((2, 3)))
+    axes = np.eye(3)
+    return SweepLayout((sweep,), axes[0], axes[1], axes[2], 1.0)
+
+
 def test_timestamps_and_start() -> None:
     pts = np.arange(100, dtype=np.int64) * 33_333_333
     stamps = pts + 5 * 10**9 + np.random.default_rng(0).integers(-1000, 1000, 100)
-    result = sync_from_timestamps(pts, stamps, SyncMethod.TIMESTAMPS)
+    layout = _one_sweep(5 * 10**9 + 1_000_000_000, 5 * 10**9 + 2_000_000_000)
+    result = sync_from_timestamps(pts, stamps, SyncMethod.TIMESTAMPS, layout)
     assert result.offset_ns == pytest.approx(5 * 10**9, abs=1000)
+    assert result.offset_frame == 30
     assert result.residual_ms < 0.01
     assert np.array_equal(result.frame_time_ns, stamps)
-    start = sync_from_start(pts, 7)
+    start = sync_from_start(pts + 1000, 7, _one_sweep(0, 10**9))
     assert np.array_equal(start.frame_time_ns, pts + 7)
+    assert start.offset_ns == 7 - 1000
     with pytest.raises(SyncError, match="99 timestamps for 100 video frames"):
-        sync_from_timestamps(pts, stamps[:99], SyncMethod.TIMESTAMPS)
+        sync_from_timestamps(pts, stamps[:99], SyncMethod.TIMESTAMPS, layout)
+
+
+def test_the_offset_is_given_at_the_first_frame_of_the_first_sweep() -> None:
+    # Three frames dropped at frame 10, before the sweep: the offsets of the frames after them, the ones
+    # that go into bins, are three frames later than the video's first frame's.
+    period = 33_333_333
+    pts = np.arange(100, dtype=np.int64) * period
+    frame_time = pts + np.where(np.arange(100) >= 10, 3 * period, 0)
+    assert clock_offset(pts, frame_time, _one_sweep(50 * period, 90 * period)) == (47, 3 * period)
+    assert clock_offset(pts, frame_time, _one_sweep(200 * period, 300 * period)) == (0, 0)
 
 
 def test_interpolation_is_linear_and_slerp_and_drops_frames_in_gaps() -> None:
