@@ -72,12 +72,32 @@ def find_anchors(
     for sweep in layout.sweeps:
         start_ns, stop_ns = _travel_edges(travel, sweep.start_ns, sweep.end_ns)
         edges += [(start_ns, OUTSIDE_S, INSIDE_S), (stop_ns, INSIDE_S, OUTSIDE_S)]
-    anchors = _match_edges(pts_ns, slide, travel, edges, coarse_lag_ns)
+    period = float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
+    anchors = _without_odd_ones(_match_edges(pts_ns, slide, travel, edges, coarse_lag_ns), period)
     if len(anchors.time_ns) >= 2:
         # Again around the lags found: edges the coarse lag missed by more than the search come within it.
         better = np.interp(pts_ns.astype(np.float64), anchors.time_ns - anchors.lag_ns, anchors.lag_ns)
-        anchors = _match_edges(pts_ns, slide, travel, edges, better)
+        anchors = _without_odd_ones(_match_edges(pts_ns, slide, travel, edges, better), period)
     return anchors
+
+
+def _without_odd_ones(anchors: ClockAnchors, period_ns: float) -> ClockAnchors:
+    """The anchors less those out of order with a neighbour while the two neighbours are in order.
+
+    On recorded presentation times the lag only grows (by the frames the grabber drops), so a lag more
+    than `MIN_BURST_FRAMES` frames below the one before it or above the one after it is a false match of
+    this anchor or of that neighbour; where the neighbours agree with each other, it is this one's (S27:
+    a sweep's start matched 290 ms early). Ordering all anchors at once, by contrast, removed good ones.
+    """
+    lag, tol = anchors.lag_ns, MIN_BURST_FRAMES * period_ns
+    odd = np.zeros(len(lag), dtype=bool)
+    for k in range(1, len(lag) - 1):
+        out_of_order = lag[k] < lag[k - 1] - tol or lag[k] > lag[k + 1] + tol
+        odd[k] = out_of_order and lag[k + 1] >= lag[k - 1] - tol
+    keep = ~odd
+    return ClockAnchors(
+        anchors.time_ns[keep], lag[keep], anchors.fit[keep], anchors.n_rejected + int(odd.sum())
+    )
 
 
 def _travel_edges(travel: tuple[FloatArray, FloatArray], start_ns: int, end_ns: int) -> tuple[float, float]:

@@ -134,17 +134,29 @@ def find_bursts(shift_px: FloatArray) -> IntArray:
     local mean means the grabber dropped frames there, and by how many.
     """
     step = np.abs(shift_px)
-    kernel = np.ones(2 * BURST_CONTEXT + 1)
-    kernel[BURST_CONTEXT] = 0.0
-    local = np.convolve(step, kernel, mode="same") / kernel.sum()
+    both, before, after = _neighbour_steps(step)
     moving = step > 0.2
     typical = float(np.median(step[moving])) if moving.any() else 0.0
-    # Only where the image slides steadily (sweeping): landing and lifting make jumps of their own.
+    # The slide per frame nearby: at a sweep's start or stop one side stands still, and the mean of both
+    # sides, half the slide, made a single drop there look like a burst (S07).
+    rate = np.maximum(both, np.maximum(before, after))
+    # Only where the image slid steadily before the frame (also just before a sweep's stop, S16): a jump
+    # after a still stretch is the probe landing.
     neighbours = np.maximum(np.roll(step, 1), np.roll(step, -1))
-    steady = (local > 0.5 * typical) & (neighbours < 2.0 * local)
-    burst = steady & (step > BURST_RATIO * local) & (step > BURST_MIN_PX)
-    missing: IntArray = np.where(burst, np.round(step / np.maximum(local, 1e-9)) - 1, 0).astype(np.int64)
+    steady = (before > 0.5 * typical) & (neighbours < 2.0 * rate)
+    burst = steady & (step > BURST_RATIO * rate) & (step > BURST_MIN_PX)
+    missing: IntArray = np.where(burst, np.round(step / np.maximum(rate, 1e-9)) - 1, 0).astype(np.int64)
     return missing
+
+
+def _neighbour_steps(step: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mean step of the `BURST_CONTEXT` frames each side of every frame, of those before, of those after."""
+    total = np.concatenate([[0.0], np.cumsum(step)])
+    index = np.arange(len(step))
+    lo, hi = np.maximum(index - BURST_CONTEXT, 0), np.minimum(index + 1 + BURST_CONTEXT, len(step))
+    before, after = total[index] - total[lo], total[hi] - total[index + 1]
+    both = (before + after) / (2 * BURST_CONTEXT)
+    return both, before / np.maximum(index - lo, 1), after / np.maximum(hi - index - 1, 1)
 
 
 def sync_from_motion(

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sacrum_data.anchors import ClockAnchors, frame_times
+from sacrum_data.anchors import ClockAnchors, _without_odd_ones, frame_times
+from sacrum_data.sync import find_bursts
 
 PERIOD = 33_333_333
 
@@ -34,3 +35,23 @@ def test_single_drops_spread_between_anchors_and_a_false_jump_is_ignored() -> No
     lag = frame_times(pts, anchors, missing) - pts
     assert np.allclose(lag[150], PERIOD, atol=2)
     assert np.all(np.diff(lag[50:251]) >= -1)
+
+
+def test_an_anchor_out_of_order_with_neighbours_that_agree_is_dropped() -> None:
+    # On recorded times the lag only grows; the third anchor (a false match, 290 ms early) is dropped,
+    # the step of a burst (fifth) and small disorder (noise) are kept.
+    lags = [0, 10, -290_000_000, 5_000_000, 400_000_000, 380_000_000]
+    anchors = _anchors([k * 100 * PERIOD for k in range(6)], [int(v) for v in lags])
+    kept = _without_odd_ones(anchors, PERIOD)
+    assert kept.lag_ns.tolist() == [0, 10, 5_000_000, 400_000_000, 380_000_000]
+    assert kept.n_rejected == 1
+
+
+def test_a_burst_at_a_sweeps_stop_is_found_and_a_single_drop_at_its_start_is_not() -> None:
+    rng = np.random.default_rng(0)
+    sliding = 1.0 + rng.normal(0, 0.1, 40)
+    still = rng.normal(0, 0.05, 40)
+    stop = np.concatenate([still, sliding, [10.8], still])  # 11 frames lost just before the stop
+    assert find_bursts(stop)[80] >= 8
+    ramp = np.concatenate([still, np.linspace(0.1, 0.9, 5), [2.4], sliding, still])
+    assert not find_bursts(ramp).any()
