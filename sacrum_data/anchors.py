@@ -157,20 +157,24 @@ def _match_edges(
 def frame_times(pts_ns: IntArray, anchors: ClockAnchors, missing: IntArray) -> IntArray:
     """Robot-clock times of the frames: the lag interpolated between anchors, held beyond them.
 
-    Between two anchors that differ by a burst's worth of frames, the lag steps from one to the other at
-    the first burst of dropped frames that the image shifts show there (`missing`, (N,): frames lost
-    before each); elsewhere what was lost (single drops, which the image does not show) is spread over
-    the interval.
+    Between two anchors that differ by a burst's worth of frames, the lag steps at each burst of dropped
+    frames that the image shifts show there (`missing`, (N,): frames lost before each) by that burst's
+    count, up to what the anchors say was lost; the rest (single drops, which the image does not show,
+    and the count's error) is spread over the interval. Stepping the whole difference at the first burst
+    made frames before it late by every single drop between the anchors (S25: three single drops before
+    a burst of 7, one sweep 52 ms off).
     """
     at_pts = anchors.time_ns - anchors.lag_ns
     lag = np.interp(pts_ns.astype(np.float64), at_pts, anchors.lag_ns)
     period = float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
     for k in range(1, len(at_pts)):
         inside = np.flatnonzero((pts_ns > at_pts[k - 1]) & (pts_ns < at_pts[k]))
-        bursts = inside[missing[inside] > 0]
-        if bursts.size == 0 or anchors.lag_ns[k] - anchors.lag_ns[k - 1] < MIN_BURST_FRAMES * period:
+        lost_ns = anchors.lag_ns[k] - anchors.lag_ns[k - 1]
+        if not missing[inside].any() or lost_ns < MIN_BURST_FRAMES * period:
             continue
-        lag[inside] = np.where(inside < bursts[0], anchors.lag_ns[k - 1], anchors.lag_ns[k])
+        stepped = np.minimum(np.cumsum(missing[inside]) * period, lost_ns)
+        share = (pts_ns[inside] - at_pts[k - 1]) / (at_pts[k] - at_pts[k - 1])
+        lag[inside] = anchors.lag_ns[k - 1] + stepped + (lost_ns - stepped[-1]) * share
     return np.round(pts_ns + lag).astype(np.int64)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sacrum_data.anchors import ClockAnchors, _without_odd_ones, frame_times
 from sacrum_data.sync import find_bursts
@@ -35,6 +36,31 @@ def test_single_drops_spread_between_anchors_and_a_false_jump_is_ignored() -> No
     lag = frame_times(pts, anchors, missing) - pts
     assert np.allclose(lag[150], PERIOD, atol=2)
     assert np.all(np.diff(lag[50:251]) >= -1)
+
+
+def test_single_drops_before_a_burst_are_spread_and_the_burst_steps_by_its_count() -> None:
+    # Ten frames lost between the anchors: single drops (unseen) at 80, 120 and 160, a burst of 7 at 200.
+    pts = np.arange(400, dtype=np.int64) * PERIOD
+    anchors = _anchors([50 * PERIOD, 250 * PERIOD], [0, 10 * PERIOD])
+    missing = np.zeros(400, dtype=np.int64)
+    missing[200] = 7
+    true_lag = np.searchsorted([80, 120, 160], np.arange(400), side="right") + 7 * (np.arange(400) >= 200)
+    lag = frame_times(pts, anchors, missing) - pts
+    error = np.abs(lag[51:250] - true_lag[51:250] * PERIOD)
+    # Stepping all ten at the burst left the frames before it up to 3 frames (on average 1.2) late.
+    assert np.mean(error) < 0.6 * PERIOD
+    assert np.max(error) < 1.5 * PERIOD
+    assert lag[200] - lag[199] == pytest.approx(7 * PERIOD, abs=0.1 * PERIOD)
+
+
+def test_a_burst_counted_beyond_what_the_anchors_saw_steps_no_further() -> None:
+    pts = np.arange(400, dtype=np.int64) * PERIOD
+    anchors = _anchors([50 * PERIOD, 250 * PERIOD], [0, 6 * PERIOD])
+    missing = np.zeros(400, dtype=np.int64)
+    missing[200] = 9
+    lag = frame_times(pts, anchors, missing) - pts
+    assert np.allclose(lag[51:200], 0, atol=1)
+    assert np.allclose(lag[200:], 6 * PERIOD, atol=1)
 
 
 def test_an_anchor_out_of_order_with_neighbours_that_agree_is_dropped() -> None:
