@@ -21,16 +21,13 @@ import numpy.typing as npt
 import torch
 
 from sacrum_data.synth.anatomy import build_anatomy, draw_subject
-from sacrum_data.synth.presets import PresetName, get_preset
+from sacrum_data.synth.presets import Preset, PresetName, get_preset
 from sacrum_data.synth.render import Renderer, draw_imaging
-from sacrum_data.synth.trajectory import draw_sweep_plan
+from sacrum_data.synth.trajectory import SweepPlan, draw_sweep_plan
 
 
-def render_subject(
-    preset_name: str, seed: int, index: int
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
-    """Frames (n, 32*32) at every bin centre of one subject and whether each shows the sacrum."""
-    preset = get_preset(preset_name)
+def subject_renderer(preset: Preset, seed: int, index: int) -> tuple[Renderer, SweepPlan]:
+    """Subject `index` of a cohort drawn as `sacrum-data synth` draws it: its renderer and sweep plan."""
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
     params = draw_subject(
         streams[0], variability=preset.variability, lstv_probability=preset.lstv_probability
@@ -39,9 +36,16 @@ def render_subject(
         build_anatomy(params),
         draw_imaging(streams[1], variability=preset.variability),
         seed=index,
-        shape_px=(280, 156),
+        shape_px=preset.image_shape_px,
     )
-    plan = draw_sweep_plan(streams[2], preset)
+    return renderer, draw_sweep_plan(streams[2], preset)
+
+
+def render_subject(
+    preset_name: str, seed: int, index: int
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """Frames (n, 32*32) at every bin centre of one subject and whether each shows the sacrum."""
+    renderer, plan = subject_renderer(get_preset(preset_name), seed, index)
     images, labels = [], []
     for row in range(plan.n_sweeps):
         low = min(plan.y_start_mm[row], plan.y_end_mm[row])

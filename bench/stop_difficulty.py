@@ -24,11 +24,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
+from difficulty import subject_renderer  # bench/, beside this script
 
-from sacrum_data.synth.anatomy import build_anatomy, draw_subject
 from sacrum_data.synth.presets import Preset, get_preset
-from sacrum_data.synth.render import Renderer, draw_imaging
-from sacrum_data.synth.trajectory import draw_sweep_plan
 from sacrum_train.config import SupervisedConfig
 from sacrum_train.data import make_grid_data
 from sacrum_train.runs import RunFolder
@@ -42,17 +40,7 @@ def render_grid(
     preset: Preset, seed: int, index: int, size: int
 ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_]]:
     """One subject's grid: frames uint8 [rows, cols, 5, size, size] and its sacrum bins [rows, cols]."""
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
-    params = draw_subject(
-        streams[0], variability=preset.variability, lstv_probability=preset.lstv_probability
-    )
-    renderer = Renderer(
-        build_anatomy(params),
-        draw_imaging(streams[1], variability=preset.variability),
-        seed=index,
-        shape_px=preset.image_shape_px,
-    )
-    plan = draw_sweep_plan(streams[2], preset)
+    renderer, plan = subject_renderer(preset, seed, index)
     rows = plan.n_sweeps
     frames = np.empty((rows, COLS, len(FRAME_STEPS_MM), size, size), np.uint8)
     goals = np.zeros((rows, COLS), bool)
