@@ -93,7 +93,7 @@ demo: install
 	$(BIN)/sacrum-data sheet $(DEMO)/grids --subject S01 --out $(DEMO)/S01_sheet.png
 	@echo "== $$(date +%H:%M:%S) [5/6] train the stop classifier ($(DEMO_CLASSIFIER_STEPS) updates) and MS-DQN ($(DEMO_STEPS) steps) at $(DEMO_IMAGE_SIZE), then score it on the test subjects"
 	@if [ -f $(DEMO_RUN)/eval/test/evaluation.json ]; then echo "reusing the trained and scored run $(DEMO_RUN)"; \
-	else mkdir -p $(DEMO) && printf 'eval_every: 1000  # validation (model selection) every 1,000 steps\n' > $(DEMO)/ms-dqn.yaml && \
+	else mkdir -p $(DEMO) && printf 'eval_every: 1000  # validation (model selection) every 1,000 steps\ntrain_freq: 4  # a short budget: more updates per step than the default 16\n' > $(DEMO)/ms-dqn.yaml && \
 		$(BIN)/sacrum-train ms-dqn $(DEMO)/grids --out $(DEMO_RUN) --steps $(DEMO_STEPS) --classifier-steps $(DEMO_CLASSIFIER_STEPS) \
 		--image-size $(DEMO_IMAGE_SIZE) --config $(DEMO)/ms-dqn.yaml --force; fi
 	@echo "== $$(date +%H:%M:%S) [6/6] results (the paper's protocol: every bin of a test subject a start, at most 20 actions)"

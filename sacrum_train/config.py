@@ -49,7 +49,7 @@ class NetConfig:
 class DQNConfig(NetConfig):
     """V-, M- and MS-DQN: double DQN with dueling heads and prioritized replay (PAPER.md)."""
 
-    steps: int = _doc("Environment steps of training (authors: 200,000; a CPU budget here).", 100_000)
+    steps: int = _doc("Environment steps of training (authors: 200,000; a CPU budget here).", 240_000)
     n_envs: int = _doc("Episodes stepped together (authors: 1).", 8)
     lr: float = _doc("Adam learning rate (authors: 1e-3).", 5e-4)
     gamma: float = _doc("Discount (authors: 0.99).", 0.99)
@@ -57,7 +57,7 @@ class DQNConfig(NetConfig):
     buffer_size: int = _doc(
         "Replay capacity, transitions (authors: 5,000; references cost ~30 B each).", 50_000
     )
-    train_freq: int = _doc("Environment steps per gradient update (authors: 1; 4 on a CPU).", 4)
+    train_freq: int = _doc("Environment steps per gradient update (authors: 1; 16 on a CPU).", 16)
     learning_starts: int = _doc("Environment steps before the first update (authors: 1,000).", 1_000)
     target_update: int = _doc("Environment steps between target network copies (authors: 500).", 500)
     exploration_fraction: float = _doc("Share of training over which epsilon falls (paper: 1/3).", 1 / 3)
