@@ -308,22 +308,30 @@ class Renderer:
         xs, ys = self.scanlines(x_mm, y_mm, yaw_rad)
         smp = self.anatomy.sample(xs, ys)
         s_mm = x_mm * math.sin(yaw_rad) + y_mm * math.cos(yaw_rad)
-        first_col = round(s_mm / self._du - 0.5 * (self.shape_px[1] - 1))
+        # The lattice is read a fraction of a column on where the probe stands between columns: rounding
+        # to whole columns made the image slide in steps of 1.65 px at 272 x 258 (a slow start of a
+        # sweep showed as a still frame, then a jump), which no scanner's speckle does.
+        column = s_mm / self._du - 0.5 * (self.shape_px[1] - 1)
+        first_col = math.floor(column)
+        lattice = (first_col, column - first_col)
         elev_mm = x_mm * math.cos(yaw_rad) - y_mm * math.sin(yaw_rad)
-        re, im = self._field(smp, coupling, first_col, elev_mm, frame_key)
+        re, im = self._field(smp, coupling, lattice, elev_mm, frame_key)
         env = cv2.magnitude(re, im)
         # Scanners low-pass the detected envelope; without it log-compressed nulls form a black net.
         env = cv2.GaussianBlur(env, (0, 0), sigmaX=0.26 / self._du, sigmaY=0.17 / self._dz)
         return np.asarray(cv2.log(np.maximum(env, np.float32(1e-6))), dtype=np.float32)
 
     def _field(
-        self, smp: MapSample, coupling: F32, first_col: int, elev_mm: float, frame_key: int
+        self, smp: MapSample, coupling: F32, lattice: tuple[int, float], elev_mm: float, frame_key: int
     ) -> tuple[F32, F32]:
-        """Blurred complex echo field (real, imaginary), each (rows, columns), before compression."""
+        """Blurred complex echo field (real, imaginary), each (rows, columns), before compression.
+
+        `lattice`: the first lattice column under the image and how far (0-1 of a column) past it.
+        """
         prof = self._prof
         fat_bottom = (smp.dermis_mm + smp.fat_mm)[None, :]
-        amp = self._tissue(smp, fat_bottom, first_col, elev_mm)
-        shadow, coh, ghost = self._reflectors(smp, fat_bottom, first_col, elev_mm)
+        amp = self._tissue(smp, fat_bottom, lattice, elev_mm)
+        shadow, coh, ghost = self._reflectors(smp, fat_bottom, lattice, elev_mm)
         # The extra fat loss grows down to the fat bottom and stays constant below: a max (or min) of
         # the two gain profiles, since exp(k d) is monotonic.
         below_fat = prof.gain * np.exp(np.float32(self._fat_k) * fat_bottom)
@@ -337,7 +345,11 @@ class Renderer:
         coh *= shadow
         coh += ghost
         coh *= gain
-        w_re, w_im = self._speckle.field(first_col, self.shape_px[1], elev_mm)
+        first_col, frac = lattice
+        w_re, w_im = (
+            _between_columns(part, frac, keep_power=True)
+            for part in self._speckle.field(first_col, self.shape_px[1] + 1, elev_mm)
+        )
         f_re, f_im = self._fresh.frame(frame_key)
         eps = self.imaging.fresh_noise_fraction
         # Fresh speckle (eps * amp) and electronic noise are independent circular Gaussians: one draw
@@ -378,12 +390,13 @@ class Renderer:
         extra = im.fat_attenuation_db_cm_mhz - im.attenuation_db_cm_mhz
         return -2.0 * im.centre_frequency_mhz * extra / 10.0 * _LN10_20
 
-    def _tissue(self, smp: MapSample, fat_bottom: F32, first_col: int, elev_mm: float) -> F32:
+    def _tissue(self, smp: MapSample, fat_bottom: F32, lattice: tuple[int, float], elev_mm: float) -> F32:
         """Diffuse scattering amplitude (rows, columns): dermis, fat with septa, muscle, clutter."""
         d = self._depth
         n, tex = self.shape_px[1], self._textures
-        mus = tex.columns(tex.muscle, first_col, n, elev_mm, salt=17)
-        fat = tex.columns(tex.fat, first_col, n, elev_mm, salt=91)
+        (first_col, frac) = lattice
+        mus = _between_columns(tex.columns(tex.muscle, first_col, n + 1, elev_mm, salt=17), frac)
+        fat = _between_columns(tex.columns(tex.fat, first_col, n + 1, elev_mm, salt=91), frac)
         amp = np.where(d < fat_bottom, fat, mus)
         dermis_amp = np.float32(math.exp(self.imaging.dermis_echo_db * _LN10_20))
         amp = np.where(d < smp.dermis_mm[None, :], dermis_amp, amp)
@@ -393,7 +406,7 @@ class Renderer:
         return amp
 
     def _reflectors(
-        self, smp: MapSample, fat_bottom: F32, first_col: int, elev_mm: float
+        self, smp: MapSample, fat_bottom: F32, lattice: tuple[int, float], elev_mm: float
     ) -> tuple[F32, F32, F32]:
         """Shadow transmission, shadowed coherent lines and the unshadowed ghost, each (rows, columns)."""
         im, p = self.imaging, self.anatomy.params
@@ -411,7 +424,10 @@ class Renderer:
         angular = (1.0 - _DIFFUSE_BONE) * cos**im.specular_power + _DIFFUSE_BONE * cos**1.5
         spec = bone_amp * smp.reflectivity * angular * aberration
         dz = self._dz
-        mod = self._textures.columns(self._textures.lines, first_col, cols, elev_mm, salt=5)
+        first_col, frac = lattice
+        mod = _between_columns(
+            self._textures.columns(self._textures.lines, first_col, cols + 1, elev_mm, salt=5), frac
+        )
         # Thin cortical echo, patchy along the surface: sharp top, short fade into the shadow.
         self._splat(unshadowed, pad, bone / dz, spec * mod[2], 0.1 / dz, 0.15 / dz, (0.8 / dz, 0.03))
         self._splat(lines, pad, fat_bottom[0] / dz, 1.8 * mod[0], 0.25 / dz, 0.2 / dz)
@@ -597,3 +613,17 @@ def _nearest_stack(anatomy: Anatomy, rng: np.random.Generator, coupling_quality:
         gel,
     )
     return np.stack([c.reshape(-1) for c in chans], axis=1).astype(np.float32)
+
+
+def _between_columns(strip: F32, frac: float, *, keep_power: bool = False) -> F32:
+    """Columns [0, n) of a strip of n + 1 lattice columns, read `frac` (0-1) of a column further on.
+
+    Linear between neighbours; for white noise (`keep_power`) rescaled so that its variance stays 1
+    (the blend of two independent columns has (1 - f)^2 + f^2 of it).
+    """
+    if frac < 1e-3:
+        return np.ascontiguousarray(strip[:, :-1])
+    out = strip[:, :-1] * np.float32(1.0 - frac) + strip[:, 1:] * np.float32(frac)
+    if keep_power:
+        out *= np.float32(1.0 / math.sqrt((1.0 - frac) ** 2 + frac**2))
+    return np.asarray(out, dtype=np.float32)

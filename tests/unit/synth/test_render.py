@@ -163,6 +163,21 @@ def test_speckle_moves_with_the_probe(renderer: Renderer) -> None:
     assert _corr(_high_pass(first)[deep], _high_pass(across)[deep]) < 0.3
 
 
+def test_the_image_slides_by_fractions_of_a_lattice_column(renderer: Renderer) -> None:
+    # A slow start of a sweep moves the probe by less than a column per frame: the image must slide by
+    # as much, not stand still and then jump a whole column (phase correlation of the speckle, deep).
+    pitch_mm = renderer.aperture_mm / (PAPER_SHAPE[1] - 1)
+    deep = slice(120, None)
+    first, _ = renderer.render(100.0, 120.0, 0.0, frame_key=1)
+    window = cv2.createHanningWindow((PAPER_SHAPE[1], PAPER_SHAPE[0] - 120), cv2.CV_32F)
+    slides = []
+    for quarter in (1, 2, 3, 4):
+        moved, _ = renderer.render(100.0, 120.0 + quarter * pitch_mm / 4, 0.0, frame_key=1 + quarter)
+        a, b = (np.ascontiguousarray(img[deep], dtype=np.float32) for img in (first, moved))
+        slides.append(abs(cv2.phaseCorrelate(a, b, window)[0][0]))
+    assert np.allclose(slides, [0.25, 0.5, 0.75, 1.0], atol=0.15), slides
+
+
 def test_probe_in_the_air_shows_no_tissue(renderer: Renderer) -> None:
     image, truth = renderer.render(0.0, -30.0, 0.0, contact=0.0)
     assert truth.f_contact == 0.0
