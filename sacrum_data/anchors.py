@@ -38,6 +38,8 @@ EDGE_REACH_S = 1.0
 SPEED_STEP_S = 0.02
 MIN_BURST_FRAMES = 3
 """The grabber's bursts drop 5 frames or more; anchors closer than 3 frame periods saw single drops."""
+BURST_REACH = 2.0
+"""A burst this many frame periods past an anchor may be the one its lag already holds."""
 
 
 @dataclass(frozen=True)
@@ -163,6 +165,13 @@ def frame_times(pts_ns: IntArray, anchors: ClockAnchors, missing: IntArray) -> I
     and the count's error) is spread over the interval. Stepping the whole difference at the first burst
     made frames before it late by every single drop between the anchors (S25: three single drops before
     a burst of 7, one sweep 52 ms off).
+
+    A burst just before a sweep's stop leaves the frames after it still: the stop's anchor then takes
+    the lag of those frames, and the burst's frame falls a frame or so after the anchor's presentation
+    time. A burst up to `BURST_REACH` frames after it is counted with the interval when the bursts
+    strictly inside leave more than `MIN_BURST_FRAMES` frames of the anchors' difference unexplained;
+    otherwise that sweep's lag ramped linearly from start to stop (S16 of the sliding-speckle cohort:
+    a sweep 160 ms off).
     """
     at_pts = anchors.time_ns - anchors.lag_ns
     lag = np.interp(pts_ns.astype(np.float64), at_pts, anchors.lag_ns)
@@ -170,10 +179,12 @@ def frame_times(pts_ns: IntArray, anchors: ClockAnchors, missing: IntArray) -> I
     for k in range(1, len(at_pts)):
         inside = np.flatnonzero((pts_ns > at_pts[k - 1]) & (pts_ns < at_pts[k]))
         lost_ns = anchors.lag_ns[k] - anchors.lag_ns[k - 1]
+        if lost_ns - missing[inside].sum() * period > MIN_BURST_FRAMES * period:
+            inside = np.flatnonzero((pts_ns > at_pts[k - 1]) & (pts_ns < at_pts[k] + BURST_REACH * period))
         if not missing[inside].any() or lost_ns < MIN_BURST_FRAMES * period:
             continue
         stepped = np.minimum(np.cumsum(missing[inside]) * period, lost_ns)
-        share = (pts_ns[inside] - at_pts[k - 1]) / (at_pts[k] - at_pts[k - 1])
+        share = np.minimum((pts_ns[inside] - at_pts[k - 1]) / (at_pts[k] - at_pts[k - 1]), 1.0)
         lag[inside] = anchors.lag_ns[k - 1] + stepped + (lost_ns - stepped[-1]) * share
     return np.round(pts_ns + lag).astype(np.int64)
 

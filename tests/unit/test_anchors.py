@@ -63,6 +63,19 @@ def test_a_burst_counted_beyond_what_the_anchors_saw_steps_no_further() -> None:
     assert np.allclose(lag[200:], 6 * PERIOD, atol=1)
 
 
+def test_a_burst_just_past_the_stop_anchor_steps_the_lag_and_does_not_ramp_the_sweep() -> None:
+    # The frames after a burst at a sweep's stop stand still, so the stop's anchor holds the lag after
+    # the burst, while the burst's frame lies a frame past the anchor: the sweep before it keeps the
+    # start's lag instead of a ramp from one to the other.
+    pts = np.arange(400, dtype=np.int64) * PERIOD
+    anchors = _anchors([50 * PERIOD, 250 * PERIOD], [0, 11 * PERIOD])
+    missing = np.zeros(400, dtype=np.int64)
+    missing[251] = 11
+    lag = frame_times(pts, anchors, missing) - pts
+    assert np.allclose(lag[51:251], 0, atol=1)
+    assert np.allclose(lag[251:], 11 * PERIOD, atol=1)
+
+
 def test_an_anchor_out_of_order_with_neighbours_that_agree_is_dropped() -> None:
     # On recorded times the lag only grows; the third anchor (a false match, 290 ms early) is dropped,
     # the step of a burst (fifth) and small disorder (noise) are kept.
