@@ -25,7 +25,7 @@ from sacrum_data.synth.anatomy import (
     MapSample,
     name_level,
 )
-from sacrum_data.synth.speckle import AnchoredSpeckle, FreshNoisePool, TissueTextures
+from sacrum_data.synth.speckle import AnchoredSpeckle, FreshNoisePool, TissueTextures, between_columns
 
 F32 = npt.NDArray[np.float32]
 U8 = npt.NDArray[np.uint8]
@@ -347,7 +347,7 @@ class Renderer:
         coh *= gain
         first_col, frac = lattice
         w_re, w_im = (
-            _between_columns(part, frac, keep_power=True)
+            between_columns(part, frac, keep_power=True)
             for part in self._speckle.field(first_col, self.shape_px[1] + 1, elev_mm)
         )
         f_re, f_im = self._fresh.frame(frame_key)
@@ -394,9 +394,9 @@ class Renderer:
         """Diffuse scattering amplitude (rows, columns): dermis, fat with septa, muscle, clutter."""
         d = self._depth
         n, tex = self.shape_px[1], self._textures
-        (first_col, frac) = lattice
-        mus = _between_columns(tex.columns(tex.muscle, first_col, n + 1, elev_mm, salt=17), frac)
-        fat = _between_columns(tex.columns(tex.fat, first_col, n + 1, elev_mm, salt=91), frac)
+        first_col, frac = lattice
+        mus = between_columns(tex.columns(tex.muscle, first_col, n + 1, elev_mm, salt=17), frac)
+        fat = between_columns(tex.columns(tex.fat, first_col, n + 1, elev_mm, salt=91), frac)
         amp = np.where(d < fat_bottom, fat, mus)
         dermis_amp = np.float32(math.exp(self.imaging.dermis_echo_db * _LN10_20))
         amp = np.where(d < smp.dermis_mm[None, :], dermis_amp, amp)
@@ -425,7 +425,7 @@ class Renderer:
         spec = bone_amp * smp.reflectivity * angular * aberration
         dz = self._dz
         first_col, frac = lattice
-        mod = _between_columns(
+        mod = between_columns(
             self._textures.columns(self._textures.lines, first_col, cols + 1, elev_mm, salt=5), frac
         )
         # Thin cortical echo, patchy along the surface: sharp top, short fade into the shadow.
@@ -613,17 +613,3 @@ def _nearest_stack(anatomy: Anatomy, rng: np.random.Generator, coupling_quality:
         gel,
     )
     return np.stack([c.reshape(-1) for c in chans], axis=1).astype(np.float32)
-
-
-def _between_columns(strip: F32, frac: float, *, keep_power: bool = False) -> F32:
-    """Columns [0, n) of a strip of n + 1 lattice columns, read `frac` (0-1) of a column further on.
-
-    Linear between neighbours; for white noise (`keep_power`) rescaled so that its variance stays 1
-    (the blend of two independent columns has (1 - f)^2 + f^2 of it).
-    """
-    if frac < 1e-3:
-        return np.ascontiguousarray(strip[:, :-1])
-    out = strip[:, :-1] * np.float32(1.0 - frac) + strip[:, 1:] * np.float32(frac)
-    if keep_power:
-        out *= np.float32(1.0 / math.sqrt((1.0 - frac) ** 2 + frac**2))
-    return np.asarray(out, dtype=np.float32)

@@ -335,3 +335,17 @@ def _coarse_noise(rng: np.random.Generator, shape: tuple[int, int], cell: int) -
     start = 2 * cell
     out = fine[cell : cell + rows, start : start + n_c * cell]
     return cv2.resize(out, (cols, rows), interpolation=cv2.INTER_LINEAR).astype(np.float32) * np.float32(1.25)
+
+
+def between_columns(strip: F32, frac: float, *, keep_power: bool = False) -> F32:
+    """Columns [0, n) of a strip of n + 1 lattice columns, read `frac` (0-1) of a column further on.
+
+    Linear between neighbours; for white noise (`keep_power`) rescaled so that its variance stays 1
+    (the blend of two independent columns has (1 - f)^2 + f^2 of it).
+    """
+    if frac < 1e-3:
+        return np.ascontiguousarray(strip[:, :-1])
+    out = strip[:, :-1] * np.float32(1.0 - frac) + strip[:, 1:] * np.float32(frac)
+    if keep_power:
+        out *= np.float32(1.0 / math.sqrt((1.0 - frac) ** 2 + frac**2))
+    return np.asarray(out, dtype=np.float32)
