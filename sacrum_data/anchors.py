@@ -42,6 +42,11 @@ BURST_REACH = 2.0
 """A burst this many frame periods past an anchor may be the one its lag already holds."""
 
 
+def frame_period_ns(pts_ns: IntArray) -> float:
+    """The video's frame period: the median step of its presentation times (0 for a single frame)."""
+    return float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
+
+
 @dataclass(frozen=True)
 class ClockAnchors:
     """Lags of the frames at sweep edges, (K,) each, in robot-time order."""
@@ -74,7 +79,7 @@ def find_anchors(
     for sweep in layout.sweeps:
         start_ns, stop_ns = _travel_edges(travel, sweep.start_ns, sweep.end_ns)
         edges += [(start_ns, OUTSIDE_S, INSIDE_S), (stop_ns, INSIDE_S, OUTSIDE_S)]
-    period = float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
+    period = frame_period_ns(pts_ns)
     anchors = _without_odd_ones(_match_edges(pts_ns, slide, travel, edges, coarse_lag_ns), period)
     if len(anchors.time_ns) >= 2:
         # Again around the lags found: edges the coarse lag missed by more than the search come within it.
@@ -175,7 +180,7 @@ def frame_times(pts_ns: IntArray, anchors: ClockAnchors, missing: IntArray) -> I
     """
     at_pts = anchors.time_ns - anchors.lag_ns
     lag = np.interp(pts_ns.astype(np.float64), at_pts, anchors.lag_ns)
-    period = float(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0.0
+    period = frame_period_ns(pts_ns)
     for k in range(1, len(at_pts)):
         inside = np.flatnonzero((pts_ns > at_pts[k - 1]) & (pts_ns < at_pts[k]))
         lost_ns = anchors.lag_ns[k] - anchors.lag_ns[k - 1]

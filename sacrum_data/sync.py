@@ -11,7 +11,7 @@ from scipy.ndimage import median_filter
 from scipy.signal import correlate
 from scipy.spatial.transform import Rotation, Slerp
 
-from sacrum_data.anchors import find_anchors
+from sacrum_data.anchors import find_anchors, frame_period_ns
 from sacrum_data.anchors import frame_times as anchor_frame_times
 from sacrum_data.errors import SyncError
 from sacrum_data.records import PoseTrack
@@ -123,7 +123,7 @@ def restore_dropped_frames(pts_ns: IntArray, shift_px: FloatArray) -> tuple[IntA
         The corrected times (N,) and the number of dropped frames found.
     """
     missing = find_bursts(shift_px)
-    period = int(np.median(np.diff(pts_ns))) if len(pts_ns) > 1 else 0
+    period = int(frame_period_ns(pts_ns))
     return pts_ns + np.cumsum(missing) * period, int(missing.sum())
 
 
