@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/sb3_compare.py GRIDS --out DIR [--minutes 30] [--level 0.8] [--eval-every 5000]
         [--agent v-dqn|m-dqn|ms-dqn] [--stop-classifier RUN] [--set key=value ...] [--sb3-envs 1]
-        [--trainers ours,sb3] [--stop-at-level] [--threads 1]
+        [--sb3-extractor ours|nature] [--sb3-train-freq N] [--trainers ours,sb3] [--stop-at-level]
+        [--threads 1]
 
 Needs the `bench` extra (`pip install -e '.[bench]'`, i.e. stable-baselines3). Both trainers run one after
 the other in this process on the same tensors (GRIDS loaded once at the config's image size):
@@ -13,9 +14,11 @@ the other in this process on the same tensors (GRIDS loaded once at the config's
   features extractor and SB3's default Q head (MLP [64, 64], the shape of our value stream), and our
   hyperparameters where SB3 has them (lr, gamma, batch, buffer, train_freq, learning_starts, target update,
   epsilon schedule, grad clip, Huber loss). SB3's DQN has no double DQN, no dueling heads and no prioritized
-  replay. V-DQN observations reach SB3 as a Box (the frames only); with action memory as a Dict, the one-hot
-  actions concatenated to the features. A callback evaluates SB3's greedy `q_net` with the same
-  `evaluate_policy` call (paper protocol, seed, max actions; MS-DQN: the stop classifier first).
+  replay. `--sb3-extractor nature` gives SB3 its own default network instead (NatureCNN, as `CnnPolicy`
+  and `MultiInputPolicy` come), `--sb3-train-freq` its own update ratio. V-DQN observations reach SB3 as
+  a Box (the frames only); with action memory as a Dict, the one-hot actions concatenated to the features.
+  A callback evaluates SB3's greedy `q_net` with the same `evaluate_policy` call (paper protocol, seed,
+  max actions; MS-DQN: the stop classifier first).
 
 Clocks: `train_s` excludes evaluation on both sides (and our trainer's checkpoint and metric writes after
 each evaluation); `wall_s` includes every earlier evaluation. Both start before the trainer is built.
@@ -121,8 +124,9 @@ def make_sb3_env(data: GridData, config: DQNConfig) -> gymnasium.Env[Any, np.int
     return FramesOnly(env) if config.action_memory == 0 else env
 
 
-def make_sb3_dqn(data: GridData, config: DQNConfig, n_envs: int = 1) -> DQN:
-    """SB3's DQN with our backbone and our hyperparameters where SB3 has them.
+def make_sb3_dqn(data: GridData, config: DQNConfig, n_envs: int = 1, extractor: str = "ours") -> DQN:
+    """SB3's DQN with our hyperparameters where SB3 has them, and our backbone (`extractor` "ours") or
+    SB3's own default, NatureCNN (`extractor` "nature": `CnnPolicy` / `MultiInputPolicy` as they come).
 
     With n_envs > 1 (a multiple of train_freq), every vector step is followed by n_envs / train_freq
     updates, keeping one update per train_freq transitions.
@@ -152,14 +156,22 @@ def make_sb3_dqn(data: GridData, config: DQNConfig, n_envs: int = 1) -> DQN:
         exploration_initial_eps=config.eps_start,
         exploration_final_eps=config.eps_final,
         max_grad_norm=config.max_grad_norm,
-        policy_kwargs={
-            "features_extractor_class": BackboneExtractor,
-            "features_extractor_kwargs": {"backbone": config.backbone, "image_size": config.image_size},
-            "net_arch": [64, 64],
-        },
+        policy_kwargs=_sb3_policy_kwargs(config, extractor),
         seed=config.seed,
         device=str(data.device),
     )
+
+
+def _sb3_policy_kwargs(config: DQNConfig, extractor: str) -> dict[str, Any]:
+    if extractor == "nature":
+        return {"net_arch": [64, 64]}  # SB3's default extractor and Q head
+    if extractor != "ours":
+        raise ValueError(f"the SB3 extractor is 'ours' or 'nature', not {extractor!r}")
+    return {
+        "features_extractor_class": BackboneExtractor,
+        "features_extractor_kwargs": {"backbone": config.backbone, "image_size": config.image_size},
+        "net_arch": [64, 64],
+    }
 
 
 def sb3_greedy_policy(model: DQN) -> Policy:
@@ -310,10 +322,11 @@ def run_sb3(
     every: int,
     classifier: FrameClassifier | None,
     curve: Curve,
+    extractor: str = "ours",
 ) -> None:
     """SB3's DQN on the gym wrapper until the steps are done or the curve says stop."""
     started = time.perf_counter()
-    model = make_sb3_dqn(data, config, n_envs)
+    model = make_sb3_dqn(data, config, n_envs, extractor)
     policy = sb3_greedy_policy(model)
     if classifier is not None:
         policy = stop_first_policy(classifier, config.stop_threshold, policy)
@@ -404,6 +417,15 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     parser.add_argument("--sb3-envs", type=int, default=1, help="SB3's environments (1, or k * train_freq)")
+    parser.add_argument(
+        "--sb3-extractor",
+        choices=["ours", "nature"],
+        default="ours",
+        help="SB3's features extractor: our backbone, or SB3's default NatureCNN",
+    )
+    parser.add_argument(
+        "--sb3-train-freq", type=int, help="SB3's env steps per update (default: the config's train_freq)"
+    )
     parser.add_argument("--trainers", default="ours,sb3", help="which to run, in order")
     parser.add_argument("--stop-at-level", action="store_true", help="stop a trainer once it reaches --level")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -433,7 +455,10 @@ def main() -> None:
         if trainer == "ours":
             run_ours(data, config, kind, args.out / "ours", classifier, curve)
         elif trainer == "sb3":
-            run_sb3(data, config, args.sb3_envs, args.eval_every, classifier, curve)
+            sb3_config = config
+            if args.sb3_train_freq is not None:
+                sb3_config = replace(config, train_freq=args.sb3_train_freq)
+            run_sb3(data, sb3_config, args.sb3_envs, args.eval_every, classifier, curve, args.sb3_extractor)
         else:
             parser.error(f"unknown trainer {trainer!r}: use ours and/or sb3")
         curves.append(curve)
@@ -447,6 +472,8 @@ def main() -> None:
     info = {
         "config": asdict(config),
         "sb3_envs": args.sb3_envs,
+        "sb3_extractor": args.sb3_extractor,
+        "sb3_train_freq": args.sb3_train_freq or config.train_freq,
         "minutes": args.minutes,
         "summaries": summaries,
     }
