@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from sacrum_train.agents import Policy, greedy_policy
+from sacrum_train.agents import Policy, greedy_policy, sacrum_probability
 from sacrum_train.data import load_grid_data
 from sacrum_train.env import Action, Observation
 from sacrum_train.evaluate import evaluate_policy
@@ -34,11 +34,7 @@ RULES = (("mean", 1), ("mean", 2), ("min", 2), ("mean", 3), ("min", 3))
 
 def frame_probabilities(classifier: FrameClassifier, frames: torch.Tensor) -> torch.Tensor:
     """P(sacrum) of every frame of every observation, [N, F] (frames uint8 [N, F, H, W])."""
-    n, f = frames.shape[:2]
-    with torch.no_grad():
-        classifier.eval()
-        logits: torch.Tensor = classifier(frames.reshape(n * f, 1, *frames.shape[2:]))
-    return logits.softmax(dim=1)[:, 1].reshape(n, f)
+    return torch.stack([sacrum_probability(classifier, frames[:, i:]) for i in range(frames.shape[1])], 1)
 
 
 def stop_rule_policy(
