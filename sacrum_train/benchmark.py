@@ -8,8 +8,10 @@ DIR/table.png               the bars with their spread
 ```
 
 Decisions:
-    * Ray schedules; nothing here is a scheduler. Each run is one task asking for one CPU (and, on
-      CUDA, `gpus_per_task` of a GPU), with torch on one thread: the tasks already use every core.
+    * Ray runs the tasks; the driver starts them in plan order, one per free CPU, each once the run it
+      needs has ended (`task_order.run_in_order`: seed 0's runs end first). Each run is one task asking
+      for one CPU (and, on CUDA, `gpus_per_task` of a GPU), with torch on one thread: the tasks already
+      use every core.
       `ray.init` starts a local Ray on the machine's cores unless an address joins a running cluster
       (whose machines must have this package and see the dataset at the same path).
     * A run is finished when its eval/test/evaluation.json is there (it is written last): a rerun skips
@@ -32,7 +34,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from sacrum_data.errors import SacrumDataError
 from sacrum_train.config import (
     AgentKind,
     DQNConfig,
@@ -53,6 +54,7 @@ from sacrum_train.table import (
     summarise,
     table_document,
 )
+from sacrum_train.task_order import run_in_order
 from sacrum_train.workflow import train_classifier, train_dqn_agent
 
 __all__ = [
@@ -246,8 +248,8 @@ def run_one(grids: Path, out: Path, plan: RunPlan, *, force: bool = False) -> Se
     return SeedResult(plan.name, plan.kind, seed, plan.group, status, wall, run_figures(trained.test))
 
 
-def _run_task(grids: Path, out: Path, plan: RunPlan, force: bool, *waits_for: Any) -> SeedResult:
-    """The body of a Ray task; `waits_for` are the results of the runs it needs (Ray resolves them first)."""
+def _run_task(grids: Path, out: Path, plan: RunPlan, force: bool) -> SeedResult:
+    """The body of a Ray task (started once the run it needs has ended: `run_in_order`)."""
     return run_one(grids, out, plan, force=force)
 
 
@@ -287,45 +289,16 @@ def run_plans(
         else:
             ray.init(address="local", num_cpus=cluster.cpus or os.cpu_count(), include_dashboard=False)
     try:
-        task = ray.remote(_run_task).options(num_cpus=1, num_gpus=_gpus_per_task(cluster, plans))
-        refs: dict[str, Any] = {}
-        for plan in plans:
-            needs = [refs[plan.classifier]] if plan.classifier in refs else []
-            refs[plan.name] = task.remote(grids, out, plan, force, *needs)
-        return _collect(plans, refs, on_done)
+        gpus = _gpus_per_task(cluster, plans)
+        task = ray.remote(_run_task).options(num_cpus=1, num_gpus=gpus)
+        resources = ray.cluster_resources()
+        slots = max(1, int(resources.get("CPU", 1)))
+        if gpus > 0:
+            slots = min(slots, max(1, int(resources.get("GPU", 0) / gpus)))
+        return run_in_order(task, (grids, out, force), plans, slots, on_done)
     finally:
         if started_here:
             ray.shutdown()
-
-
-def _collect(
-    plans: Sequence[RunPlan], refs: dict[str, Any], on_done: Callable[[SeedResult, int, int], None] | None
-) -> list[SeedResult]:
-    """Wait for every task, reporting each as it ends; raise the first failure at the end."""
-    import ray
-    from ray.exceptions import RayTaskError
-
-    name_of = {ref: name for name, ref in refs.items()}
-    pending, results, failures = list(refs.values()), {}, []
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        name = name_of[done[0]]
-        try:
-            results[name] = ray.get(done[0])
-        except RayTaskError as failure:
-            failures.append((name, failure))
-            logger.error("run %s failed: %s", name, failure.cause)
-            continue
-        if on_done is not None:
-            on_done(results[name], len(results), len(plans))
-    if failures:
-        name, first = failures[0]
-        cause = first.cause
-        if isinstance(cause, SacrumDataError):
-            others = f" ({len(failures) - 1} other runs failed too)" if len(failures) > 1 else ""
-            raise type(cause)(f"run {name}: {cause}{others}") from None
-        raise first
-    return [results[plan.name] for plan in plans]
 
 
 def _write_table(out: Path, results: list[SeedResult], markdown: str, **settings: Any) -> None:
