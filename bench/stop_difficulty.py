@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import tempfile
 import time
@@ -37,34 +38,80 @@ from sacrum_train.runs import RunFolder
 from sacrum_train.supervised import score_classifier, train_frame_classifier
 
 COLS = 15
+THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 FRAME_STEPS_MM = (-1.4, -0.7, 0.0, 0.7, 1.4)
 
 
-def render_grid(
-    preset: Preset, seed: int, index: int, size: int
-) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_]]:
-    """One subject's grid: frames uint8 [rows, cols, 5, size, size] and its sacrum bins [rows, cols]."""
+Grid = tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_], npt.NDArray[np.float64]]
+
+
+def render_grid(preset: Preset, seed: int, index: int, size: int) -> Grid:
+    """One subject's grid: frames uint8 [rows, cols, 5, size, size], its sacrum bins [rows, cols] and
+    the fraction of the aperture over the sacrum at each bin centre [rows, cols]."""
     renderer, plan = subject_renderer(preset, seed, index)
     rows = plan.n_sweeps
     frames = np.empty((rows, COLS, len(FRAME_STEPS_MM), size, size), np.uint8)
-    goals = np.zeros((rows, COLS), bool)
+    fraction = np.zeros((rows, COLS))
     for row in range(rows):
         x = float(plan.x_mm[row])
         low = min(plan.y_start_mm[row], plan.y_end_mm[row])
         length = abs(plan.y_end_mm[row] - plan.y_start_mm[row])
         for col in range(COLS):
             centre = low + (col + 0.5) * length / COLS
-            goals[row, col] = renderer.truth_at(x, centre, 0.0).f_sacrum >= 0.25
+            fraction[row, col] = renderer.truth_at(x, centre, 0.0).f_sacrum
             for k, dy in enumerate(FRAME_STEPS_MM):
                 image, _ = renderer.render(x, centre + dy, 0.0, frame_key=(row * COLS + col) * 8 + k)
                 frames[row, col, k] = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
-    return frames, goals
+    return frames, fraction >= 0.25, fraction
+
+
+def cohort_grids(preset: Preset, args: argparse.Namespace) -> list[Grid]:
+    """Every subject's grid, rendered, or read from `--cache` where an earlier run rendered it."""
+    if args.cache is None:
+        return [render_grid(preset, args.seed, i, args.size) for i in range(args.subjects)]
+    key = json.dumps([dataclasses.asdict(preset), args.seed, args.subjects, args.size], sort_keys=True)
+    path = args.cache / f"grids-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
+    if path.exists():
+        with np.load(path) as stored:
+            return [(stored[f"f{i}"], stored[f"g{i}"], stored[f"a{i}"]) for i in range(args.subjects)]
+    grids = [render_grid(preset, args.seed, i, args.size) for i in range(args.subjects)]
+    args.cache.mkdir(parents=True, exist_ok=True)
+    arrays = {f"{name}{i}": g[j] for i, g in enumerate(grids) for j, name in enumerate("fga")}
+    np.savez(path, **arrays)  # type: ignore[arg-type]
+    return grids
+
+
+def frame_probabilities(model: torch.nn.Module, data: Any, split: str) -> npt.NDArray[np.float64]:
+    """P(sacrum) of every frame of a split's subjects, [subjects, bins, frames]."""
+    subjects = data.subjects_in(split)
+    with torch.no_grad():
+        model.eval()
+        out = [
+            model(data.frames[s].reshape(-1, 1, *data.frames.shape[-2:])).softmax(dim=1)[:, 1]
+            for s in subjects
+        ]
+    return torch.stack(out).reshape(len(subjects), data.n_bins, -1).numpy().astype(np.float64)
+
+
+def error_breakdown(
+    probability: npt.NDArray[np.float64], fraction: npt.NDArray[np.float64], threshold: float
+) -> dict[str, Any]:
+    """Frame errors by the aperture's sacrum fraction at the bin centre: where the classifier errs."""
+    truth = fraction >= 0.25
+    wrong = (probability > threshold) != truth[..., None]
+    buckets = {"0": fraction == 0, "(0,0.15)": (fraction > 0) & (fraction < 0.15)}
+    buckets |= {"[0.15,0.25)": (fraction >= 0.15) & (fraction < 0.25)}
+    buckets |= {"[0.25,0.4)": (fraction >= 0.25) & (fraction < 0.4), ">=0.4": fraction >= 0.4}
+    return {
+        name: {"frames": int(mask.sum()) * wrong.shape[-1], "errors": int(wrong[mask].sum())}
+        for name, mask in buckets.items()
+    }
 
 
 def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
     """Render a cohort, train the stop classifier on its train subjects, score it on the test subjects."""
     started = time.perf_counter()
-    grids = [render_grid(preset, args.seed, i, args.size) for i in range(args.subjects)]
+    grids = cohort_grids(preset, args)
     render_s = time.perf_counter() - started
     # Subjects without a sacrum bin cannot be labelled (it happens only with extreme spreads).
     grids = [g for g in grids if g[1].any()]
@@ -81,11 +128,19 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
         [f"S{i:02d}" for i in range(n)],
         {k: list(v) for k, v in splits.items()},
     )
-    config = SupervisedConfig(image_size=(args.size, args.size), steps=args.steps, seed=args.seed)
+    config = SupervisedConfig(
+        image_size=(args.size, args.size), steps=args.steps, seed=args.seed, **args.train
+    )
     with tempfile.TemporaryDirectory() as tmp:
         run = RunFolder.create(Path(tmp) / "run", "classifier", config, data, "cpu")
         model = train_frame_classifier(data, config, run, stop=True)
     scores = score_classifier(model, data, "test")
+    # The threshold of best validation accuracy (training sees half sacrum frames; the cohort ~13 %).
+    val = {t: score_classifier(model, data, "val", threshold=t).accuracy for t in THRESHOLDS}
+    chosen = max(val, key=lambda t: (val[t], -t))
+    tuned = score_classifier(model, data, "test", threshold=chosen)
+    test_fraction = np.stack([g[2] for g in grids[n - test :]]).reshape(test, -1)
+    probability = frame_probabilities(model, data, "test")
     return {
         "subjects": n,
         "sacrum_fraction": round(float(data.goals.float().mean()), 3),
@@ -93,6 +148,13 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
         "balanced_accuracy": round(scores.balanced_accuracy, 3),
         "precision": round(scores.precision, 3),
         "recall": round(scores.recall, 3),
+        "val_threshold": chosen,
+        "tuned_accuracy": round(tuned.accuracy, 3),
+        "tuned_balanced_accuracy": round(tuned.balanced_accuracy, 3),
+        "tuned_precision": round(tuned.precision, 3),
+        "tuned_recall": round(tuned.recall, 3),
+        "errors_at_0.5": error_breakdown(probability, test_fraction, 0.5),
+        "errors_at_val_threshold": error_breakdown(probability, test_fraction, chosen),
         "render_s": round(render_s, 1),
         "total_s": round(time.perf_counter() - started, 1),
     }
@@ -114,6 +176,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=SupervisedConfig().steps)
     parser.add_argument("--size", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--train", type=json.loads, default={}, help="override SupervisedConfig fields (JSON object)"
+    )
+    parser.add_argument("--cache", type=Path, help="keep rendered grids here and reuse them")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
@@ -130,6 +196,7 @@ def main() -> None:
             "preset": args.preset,
             "seed": args.seed,
             "steps": args.steps,
+            "train": args.train,
             "variability": variability,
             "lstv": preset.lstv_probability,
             "signatures": dataclasses.asdict(preset.signatures),
