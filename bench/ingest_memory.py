@@ -6,7 +6,8 @@ For each count N, makes OUT/raw-N with N subject folders S001.. that are symboli
 subjects in turn (the same recordings under other ids), runs `sacrum-data ingest OUT/raw-N --out
 OUT/grids-N -q -j JOBS` and samples /proc every 0.2 s: the sum of VmRSS (and of Pss, which shares
 pages fairly) over the ingest process and all its descendants (workers, the resource tracker), and the
-parent's own VmRSS; and the largest VmHWM (peak RSS) seen of a single process. The grids
+parent's own VmRSS; and the largest VmHWM (peak RSS) seen of a single process; and the load average
+before and after. The grids
 are deleted after each count unless --keep. `--pythonpath DIR` runs the sacrum_data found in DIR (e.g.
 an export of an older commit) instead of this tree's.
 """
@@ -64,7 +65,7 @@ def measure(raw: Path, grids: Path, jobs: int, pythonpath: Path | None) -> dict[
         env["PYTHONPATH"] = str(pythonpath)
     command = [sys.executable, "-P", "-c", "from sacrum_data.cli import main; main()"]  # -P: no cwd first
     command += ["ingest", str(raw), "--out", str(grids), "-q", "-j", str(jobs)]
-    started = time.perf_counter()
+    started, load_before = time.perf_counter(), os.getloadavg()
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     peak_rss = peak_pss = peak_parent = largest = 0
     most_processes = 0
@@ -86,6 +87,7 @@ def measure(raw: Path, grids: Path, jobs: int, pythonpath: Path | None) -> dict[
         "parent_rss_mib": round(peak_parent / 1024),
         "largest_process_hwm_mib": round(largest / 1024),
         "processes": most_processes,
+        "load_average_before_after": [round(x, 1) for x in (*load_before, *os.getloadavg())],
         "stderr_tail": stderr[-500:],
     }
 

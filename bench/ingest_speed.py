@@ -1,42 +1,62 @@
-"""Benchmark: ingest of one subject against merely decoding its video, and ingest's peak memory.
+"""Benchmark: ingest of one subject against merely decoding its video, each a fresh process.
 
-    .venv/bin/python bench/ingest_speed.py RAW/S01 [--repeat 2]
+    .venv/bin/python bench/ingest_speed.py RAW/S01 [--repeat 2] [--pythonpath DIR] [--json OUT.json]
 
-Runs in one process, alternating: decode-only (PyAV, every frame to gray, nothing kept), then a full
-`ingest_subject`, `--repeat` times each; reports the best of each and their ratio. Peak memory is
-measured in a fresh child process running ingest alone (ru_maxrss).
+Alternates, `--repeat` times: decode only (a new Python process that imports PyAV, decodes every frame
+to gray and keeps nothing: the floor any ingest of this video stands on), then `sacrum-data ingest` of
+a raw folder holding this subject alone (a new process, `-j 1`: inputs hashed, poses read, frames
+decoded, clock, bins, the dataset written). Process start and imports count in both. Reports the best
+time of each, their ratio, every time measured, the ingest process's peak RSS (`wait4`'s ru_maxrss) and
+the load average around the run. `--pythonpath DIR` runs the sacrum_data found in DIR (e.g. an export of
+an older commit) for the ingest.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import resource
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+DECODE_ONLY = """
+import sys
 import av
-
-from sacrum_data.ingest.discover import discover_subject
-from sacrum_data.ingest.pipeline import IngestConfig, ingest_subject
-
-
-def decode_only(video: Path) -> int:
-    """Decode every frame to gray and drop it: the floor any ingest of this video stands on."""
-    count = 0
-    with av.open(str(video)) as container:
-        stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        for frame in container.decode(stream):
-            frame.to_ndarray(format="gray")
-            count += 1
-    return count
+with av.open(sys.argv[1]) as container:
+    stream = container.streams.video[0]
+    stream.thread_type = "AUTO"
+    count = sum(1 for frame in container.decode(stream) if frame.to_ndarray(format="gray") is not None)
+print(count)
+"""
 
 
-def _ingest_peak(folder: str, result: mp.Queue) -> None:  # type: ignore[type-arg]
-    ingest_subject(Path(folder), IngestConfig())
-    result.put(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+def timed(command: list[str], env: dict[str, str] | None = None) -> tuple[float, int, str]:
+    """Run `command` to its end: wall seconds, peak RSS (KiB) and its standard output."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        started = time.perf_counter()
+        process = subprocess.Popen(command, env=env, stdout=out, stderr=err)
+        _, status, usage = os.wait4(process.pid, 0)
+        elapsed = time.perf_counter() - started
+        process.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        if process.returncode:
+            raise SystemExit(f"{command[:5]} failed ({process.returncode}): {err.read().decode()[-2000:]}")
+        return elapsed, usage.ru_maxrss, out.read().decode()
+
+
+def find_video(subject: Path, env: dict[str, str]) -> str:
+    """The subject's video as ingest finds it (in the code under test)."""
+    code = "import sys; from pathlib import Path; from sacrum_data.ingest.discover import discover_subject"
+    code += "; print(discover_subject(Path(sys.argv[1])).frames)"
+    return subprocess.run(
+        [sys.executable, "-P", "-c", code, str(subject)], env=env, capture_output=True, text=True, check=True
+    ).stdout.strip()
 
 
 def main() -> None:
@@ -46,31 +66,47 @@ def main() -> None:
     )
     parser.add_argument("subject", type=Path)
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--pythonpath", type=Path, help="Run the sacrum_data found here.")
+    parser.add_argument("--json", type=Path, help="Also write the figures here.")
     args = parser.parse_args()
-    video = discover_subject(args.subject).frames
-    decode_s, ingest_s, frames = [], [], 0
-    for _ in range(args.repeat):
-        started = time.perf_counter()
-        frames = decode_only(video)
-        decode_s.append(time.perf_counter() - started)
-        started = time.perf_counter()
-        ingest_subject(args.subject, IngestConfig())
-        ingest_s.append(time.perf_counter() - started)
-    context = mp.get_context("spawn")
-    queue: mp.Queue = context.Queue()  # type: ignore[type-arg]
-    child = context.Process(target=_ingest_peak, args=(str(args.subject), queue))
-    child.start()
-    peak_kb = queue.get()
-    child.join()
-    record = {
+    env = dict(os.environ)
+    if args.pythonpath is not None:
+        env["PYTHONPATH"] = str(args.pythonpath.resolve())
+    video = find_video(args.subject, env)
+    load_before = os.getloadavg()
+    decode_s: list[float] = []
+    ingest_s: list[float] = []
+    peaks_kib: list[int] = []
+    frames = 0
+    with tempfile.TemporaryDirectory(prefix="ingest-speed-") as work:
+        raw = Path(work) / "raw"
+        raw.mkdir()
+        (raw / args.subject.name).symlink_to(args.subject.resolve(), target_is_directory=True)
+        ingest = [sys.executable, "-P", "-c", "from sacrum_data.cli import main; main()", "ingest"]
+        for _ in range(args.repeat):
+            seconds, _, out = timed([sys.executable, "-c", DECODE_ONLY, video])
+            decode_s.append(seconds)
+            frames = int(out)
+            grids = Path(work) / "grids"
+            seconds, peak, _ = timed([*ingest, str(raw), "--out", str(grids), "-q", "-j", "1"], env)
+            ingest_s.append(seconds)
+            peaks_kib.append(peak)
+            shutil.rmtree(grids)
+    record: dict[str, Any] = {
         "subject": str(args.subject),
+        "pythonpath": str(args.pythonpath) if args.pythonpath else None,
         "frames": frames,
         "decode_only_s": round(min(decode_s), 2),
         "ingest_s": round(min(ingest_s), 2),
         "ratio": round(min(ingest_s) / min(decode_s), 2),
-        "peak_rss_mb": round(peak_kb / 1024, 0),
+        "decode_runs_s": [round(s, 2) for s in decode_s],
+        "ingest_runs_s": [round(s, 2) for s in ingest_s],
+        "ingest_peak_rss_mib": round(max(peaks_kib) / 1024),
+        "load_average_before_after": [round(x, 1) for x in (*load_before, *os.getloadavg())],
     }
     print(json.dumps(record, indent=2))
+    if args.json is not None:
+        args.json.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":

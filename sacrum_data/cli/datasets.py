@@ -11,6 +11,7 @@ import typer
 from sacrum_data.cli.common import dataset_folder, reporting_errors, usage_errors
 
 if TYPE_CHECKING:
+    from sacrum_data.dataset import Dataset
     from sacrum_data.ingest.inspection import Inspection
     from sacrum_data.records import PoseCandidate
 
@@ -114,6 +115,7 @@ def info(
     height, width = ds.frame_shape[:2]
     typer.echo(f"{grids}: version {ds.version[:12]}, {len(ds.subject_ids)} subjects")
     typer.echo(f"  grid {rows} x {cols} bins x {k} frames, frames {height} x {width} uint8")
+    _print_format_notes(ds)
     _print_killed_writes(grids)
     for subject in overview.subjects:
         typer.echo(
@@ -129,6 +131,22 @@ def info(
         if entry.action in ("label", "split"):
             shown = {k: v for k, v in entry.parameters.items() if k not in ("labelled_at", "bins")}
             typer.echo(f"    {', '.join(f'{k}: {v}' for k, v in shown.items())}")
+
+
+def _print_format_notes(dataset: Dataset) -> None:
+    """An older format version, and the bins that take frames from past their edges."""
+    from sacrum_data.cli.render import describe_outside_bins
+    from sacrum_data.dataset import FORMAT_VERSION
+
+    if dataset.format_version != FORMAT_VERSION:
+        typer.echo(
+            f"  format version {dataset.format_version}, read as {FORMAT_VERSION}; "
+            f"`sacrum-data migrate {dataset.root}` writes it as {FORMAT_VERSION}"
+        )
+    flagged = dataset.bins[dataset.bins.frames_outside > 0]
+    if len(flagged):
+        subjects = ", ".join(sorted(set(flagged.subject_id)))
+        typer.echo(f"  {describe_outside_bins(len(flagged), flagged.outside_mm.max())}, in {subjects}")
 
 
 def validate(

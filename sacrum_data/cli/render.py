@@ -37,6 +37,9 @@ def print_ingest_summary(result: IngestResult) -> None:
         for r in result.reports:
             for note in r.notes:
                 console.print(f"  {r.subject_id}: {note}", highlight=False)
+            if r.outside_bins:
+                line = describe_outside_bins(r.outside_bins, r.max_outside_mm)
+                console.print(f"  {r.subject_id}: {line}", highlight=False)
     if result.skipped:
         console.print(f"unchanged, skipped: {', '.join(result.skipped)}", highlight=False)
     if result.labels_dropped:
@@ -45,6 +48,12 @@ def print_ingest_summary(result: IngestResult) -> None:
         )
     version = result.version[:12] if result.version else "unchanged"
     console.print(f"dataset {result.out}: version {version}", highlight=False)
+
+
+def describe_outside_bins(n_bins: int, max_outside_mm: float) -> str:
+    """'3 bins take frames past their edge (max 1.2 mm)': bins short of distinct frames (`ingest`, `info`)."""
+    takes = "bin takes frames past its edge" if n_bins == 1 else "bins take frames past their edge"
+    return f"{n_bins} {takes} (max {max_outside_mm:.1f} mm)"
 
 
 def print_failures(failed: Sequence[SubjectFailure]) -> None:

@@ -1,7 +1,9 @@
-"""The grid dataset, format version 1: writing (atomic, incremental), reading and validating it."""
+"""The grid dataset, format version 2: writing (atomic, incremental), reading (also version 1), validating
+and migrating it."""
 
 from sacrum_data.dataset.commit import killed_staging
 from sacrum_data.dataset.hashing import hash_file
+from sacrum_data.dataset.migrate import MigrationResult, migrate_dataset
 from sacrum_data.dataset.reader import (
     Dataset,
     FrameShape,
@@ -55,6 +57,7 @@ __all__ = [
     "GridShape",
     "HistoryAction",
     "HistoryEntry",
+    "MigrationResult",
     "NpzArrayInfo",
     "Problem",
     "SourceFile",
@@ -68,6 +71,7 @@ __all__ = [
     "existing_source_hashes",
     "hash_file",
     "killed_staging",
+    "migrate_dataset",
     "open_dataset",
     "read_npz_info",
     "source_files",

@@ -247,13 +247,12 @@ def open_dataset(path: Path | str, verify: bool = True) -> Dataset:
 
 
 class Dataset:
-    """An open grid dataset (format version 1). Tables load on first access, frames per subject; with
-    `verify`, every file is checked against its sha256 in dataset.json before its first use."""
+    """An open grid dataset, of this format version or an older one read as this one. Tables load on first
+    access, frames per subject; with `verify`, each file is checked against dataset.json before first use."""
 
     def __init__(self, root: Path, manifest: dict[str, Any], *, verify: bool = True) -> None:
         """Wrap a manifest that `read_manifest` checked; use `open_dataset` rather than this."""
-        self._root = root
-        self._manifest = manifest
+        self._root, self._manifest = root, manifest
         self._tables: dict[TableName, pa.Table] = {}
         files = manifest.get("files")
         self._checker = FileChecker(root, files if isinstance(files, dict) else {}) if verify else None
@@ -275,6 +274,11 @@ class Dataset:
     def version(self) -> str:
         """The content hash of this version (sha256 hex)."""
         return str(self._manifest["dataset_version"])
+
+    @property
+    def format_version(self) -> int:
+        """The format version of the files on disk (FORMAT_VERSION, or an older one this code reads)."""
+        return int(self._manifest["format_version"])
 
     @property
     def subject_ids(self) -> tuple[str, ...]:
@@ -327,7 +331,8 @@ class Dataset:
         table_name = TableName(name)
         if table_name not in self._tables:
             self.check_file(table_name.file)
-            self._tables[table_name] = read_parquet(self._root / table_name.file, TABLES[table_name])
+            path, spec = self._root / table_name.file, TABLES[table_name]
+            self._tables[table_name] = read_parquet(path, spec, format_version=self.format_version)
         return self._tables[table_name]
 
     @functools.cached_property

@@ -110,11 +110,17 @@ class BinRows:
     """[rows, cols] whether the bin holds a frame more than once."""
     labels: Mapping[str, Any] | None = None
     """Label columns, flat in bin order (is_sacrum, label_source, ...); None: unlabelled."""
+    frames_outside: npt.NDArray[np.integer[Any]] | None = None
+    """[rows, cols] stored frames lying past the bin's edges (a short bin's); None: 0 everywhere."""
+    outside_mm: npt.NDArray[np.float64] | None = None
+    """[rows, cols] how far the furthest of them lies past the edge; None: 0.0 everywhere."""
 
     def table(self) -> pd.DataFrame:
         """The rows, without subject_id."""
         rows, cols = self.repeated.shape
         r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+        outside = np.zeros((rows, cols)) if self.frames_outside is None else self.frames_outside
+        outside_mm = np.zeros((rows, cols)) if self.outside_mm is None else self.outside_mm
         return pd.DataFrame(
             {
                 "row": r.reshape(-1).astype(np.int16),
@@ -124,6 +130,8 @@ class BinRows:
                 "center_z_mm": self.center_mm[..., 2].reshape(-1),
                 "n_candidates": self.n_candidates.reshape(-1).astype(np.int32),
                 "repeated": self.repeated.reshape(-1),
+                "frames_outside": np.asarray(outside).reshape(-1).astype(np.int32),
+                "outside_mm": np.asarray(outside_mm, dtype=np.float64).reshape(-1),
                 **(self.labels or {}),
             }
         )

@@ -1,14 +1,12 @@
-"""The grid dataset format, version 1: its names, its three tables and the schema files that publish them.
+"""The grid dataset format, version 2 (reads 1): its names, its three tables and their columns.
 
 The Arrow schemas are defined here, in code, so that reading and writing need no files beside the
-package; `schemas/*.arrow.json` publish the same schemas for other tools, and a test checks that both
-agree. `schemas/dataset.schema.json` (JSON Schema 2020-12) describes `dataset.json`.
+package; `schemas/*.arrow.json` publish the same schemas for other tools (`schema_files.py`), and a
+test checks that both agree. `schemas/dataset.schema.json` (JSON Schema 2020-12) describes `dataset.json`.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import re
 from dataclasses import dataclass
 from enum import StrEnum
@@ -17,10 +15,13 @@ from typing import Any
 
 import pyarrow as pa
 
-from sacrum_data.errors import DatasetFormatError, SacrumDataError
+from sacrum_data.errors import DatasetFormatError
 
 FORMAT_NAME = "sacrum-nav-grid"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_FORMAT_VERSIONS = (1, 2)
+"""Versions this code reads: a table of an older one lacks the columns added since, which read as the
+value they stood for then (`FieldSpec.before`)."""
 MANIFEST_NAME = "dataset.json"
 FRAMES_DIR = "frames"
 FRAMES_ARRAY = "frames"
@@ -81,6 +82,10 @@ class FieldSpec:
     type: pa.DataType
     nullable: bool
     description: str
+    added_in: int = 1
+    """The format version that added the column."""
+    before: Any = None
+    """The value the column stands for in datasets of older versions (which do not have it)."""
 
     def to_arrow(self) -> pa.Field:
         """The Arrow field of this column."""
@@ -114,6 +119,11 @@ class TableSpec:
                 return spec
         raise KeyError(name)
 
+    def as_of(self, format_version: int) -> TableSpec:
+        """The table as datasets of an older format version have it: without the columns added since."""
+        kept = tuple(f for f in self.fields if f.added_in <= format_version)
+        return TableSpec(self.name, self.description, self.key, kept, self.editable)
+
 
 _UTC_US = pa.timestamp("us", tz="UTC")
 _SUBJECT_ID = FieldSpec("subject_id", pa.string(), False, "Subject (volunteer session) id.")
@@ -123,8 +133,16 @@ _COL = FieldSpec(
 )
 
 
-def _f(name: str, type_: pa.DataType, description: str, *, nullable: bool = False) -> FieldSpec:
-    return FieldSpec(name, type_, nullable, description)
+def _f(
+    name: str,
+    type_: pa.DataType,
+    description: str,
+    *,
+    nullable: bool = False,
+    added_in: int = 1,
+    before: Any = None,
+) -> FieldSpec:
+    return FieldSpec(name, type_, nullable, description, added_in, before)
 
 
 SUBJECTS = TableSpec(
@@ -149,9 +167,7 @@ SUBJECTS = TableSpec(
         ),
         _f("n_dropped_no_pose", pa.int64(), "Video frames dropped because no pose was within tolerance."),
         _f("n_sweeps", pa.int32(), "Sweeps found in the trajectory."),
-        _f(
-            "frames_per_bin_repeated", pa.int32(), "Bins with too few candidates, filled by repeating frames."
-        ),
+        _f("frames_per_bin_repeated", pa.int32(), "Bins holding a frame more than once (--allow-repeat)."),
         _f("sync_method", pa.string(), "How video and robot clocks were aligned (e.g. timestamps, motion)."),
         _f(
             "sync_offset_ns",
@@ -180,9 +196,27 @@ BINS = TableSpec(
         _f("center_y_mm", pa.float64(), "Bin centre y, mm, in the recording's base frame."),
         _f("center_z_mm", pa.float64(), "Bin centre z, mm, in the recording's base frame."),
         _f(
-            "n_candidates", pa.int32(), "Posed frames that fell in the bin before frames_per_bin were chosen."
+            "n_candidates",
+            pa.int32(),
+            "Distinct posed frames that fell in the bin; with fewer than frames_per_bin it took frames "
+            "from past its edges (frames_outside) or repeated them.",
         ),
-        _f("repeated", pa.bool_(), "True when the bin had fewer candidates than frames_per_bin (repeats)."),
+        _f("repeated", pa.bool_(), "True when the bin holds a frame more than once (--allow-repeat)."),
+        _f(
+            "frames_outside",
+            pa.int32(),
+            "Stored frames of the bin that lie past its edges (placed in a neighbouring bin of the "
+            "sweep), taken because it had fewer distinct frames than frames_per_bin; 0 when none.",
+            added_in=2,
+            before=0,
+        ),
+        _f(
+            "outside_mm",
+            pa.float64(),
+            "How far the furthest of them lies past the bin's edge, mm along the sweep; 0.0 when none.",
+            added_in=2,
+            before=0.0,
+        ),
         _f(
             "is_sacrum",
             pa.bool_(),
@@ -230,6 +264,12 @@ TABLES: dict[TableName, TableSpec] = {t.name: t for t in (SUBJECTS, BINS, FRAMES
 LABEL_COLUMNS = BINS.editable
 
 
+def tables_changed_since(format_version: int) -> tuple[TableName, ...]:
+    """The tables whose columns differ between `format_version` and this one: a write of a dataset in
+    that version rewrites them (the others' files stay as they are)."""
+    return tuple(name for name, spec in TABLES.items() if spec.as_of(format_version).fields != spec.fields)
+
+
 def npz_relpath(subject_id: str) -> str:
     """The relative path of a subject's frames inside the dataset folder."""
     return f"{FRAMES_DIR}/{subject_id}.npz"
@@ -253,123 +293,16 @@ def check_format_version(manifest_path: Path, manifest: dict[str, Any]) -> None:
             f"expected {FORMAT_NAME!r}."
         )
     version = manifest.get("format_version")
-    if version == FORMAT_VERSION:
+    number = version if isinstance(version, int) and not isinstance(version, bool) else None
+    if number in READABLE_FORMAT_VERSIONS:
         return
-    if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
+    readable = f"versions {READABLE_FORMAT_VERSIONS[0]} to {FORMAT_VERSION}"
+    if number is not None and number > FORMAT_VERSION:
         raise DatasetFormatError(
-            f"'{manifest_path}' is format version {version}; this sacrum-nav reads version "
-            f"{FORMAT_VERSION}. Upgrade sacrum-nav (pip install -U sacrum-nav)."
+            f"'{manifest_path}' is format version {version}; this sacrum-nav reads {readable}. "
+            "Upgrade sacrum-nav (pip install -U sacrum-nav)."
         )
     raise DatasetFormatError(
-        f"'{manifest_path}' is format version {version!r}; this sacrum-nav reads version {FORMAT_VERSION}. "
+        f"'{manifest_path}' is format version {version!r}; this sacrum-nav reads {readable}. "
         f"Migrate it with: sacrum-data migrate {manifest_path.parent}"
     )
-
-
-# --- Arrow type strings, as the schema files spell them -------------------------------------------
-
-_SIMPLE_TYPES: dict[str, pa.DataType] = {
-    "int8": pa.int8(),
-    "int16": pa.int16(),
-    "int32": pa.int32(),
-    "int64": pa.int64(),
-    "float32": pa.float32(),
-    "float64": pa.float64(),
-    "bool": pa.bool_(),
-    "string": pa.string(),
-}
-_TIMESTAMP_RE = re.compile(r"timestamp\[(s|ms|us|ns)(?:, *([A-Za-z_/+-]+))?\]")
-
-
-def format_arrow_type(type_: pa.DataType) -> str:
-    """The schema files' spelling of an Arrow type: 'int16', 'list<string>', 'timestamp[us, UTC]'."""
-    for text, simple in _SIMPLE_TYPES.items():
-        if type_ == simple:
-            return text
-    if pa.types.is_list(type_):
-        return f"list<{format_arrow_type(type_.value_type)}>"
-    if pa.types.is_timestamp(type_):
-        return f"timestamp[{type_.unit}, {type_.tz}]" if type_.tz else f"timestamp[{type_.unit}]"
-    raise ValueError(f"Arrow type {type_} has no spelling in the schema files")
-
-
-def parse_arrow_type(text: str) -> pa.DataType:
-    """The Arrow type a schema file's type string names (ValueError for one it cannot name)."""
-    text = text.strip()
-    if text in _SIMPLE_TYPES:
-        return _SIMPLE_TYPES[text]
-    if text.startswith("list<") and text.endswith(">"):
-        return pa.list_(parse_arrow_type(text[5:-1]))
-    match = _TIMESTAMP_RE.fullmatch(text)
-    if match:
-        return pa.timestamp(match.group(1), tz=match.group(2))
-    raise ValueError(f"unknown Arrow type string {text!r}")
-
-
-# --- The schema files -------------------------------------------------------------------------------
-
-
-def describe_table(spec: TableSpec) -> dict[str, Any]:
-    """The content of `schemas/<table>.arrow.json` for a table, as this code defines it."""
-    return {
-        "table": spec.name.value,
-        "format_version": FORMAT_VERSION,
-        "file": spec.name.file,
-        "description": spec.description,
-        "key": list(spec.key),
-        "fields": [
-            {
-                "name": f.name,
-                "type": format_arrow_type(f.type),
-                "nullable": f.nullable,
-                "description": f.description,
-            }
-            for f in spec.fields
-        ],
-    }
-
-
-def find_schema_dir() -> Path:
-    """The folder with the schema files: $SACRUM_NAV_SCHEMA_DIR, else the source tree's `schemas/`."""
-    override = os.environ.get(SCHEMA_DIR_ENV)
-    candidate = Path(override) if override else Path(__file__).resolve().parents[2] / "schemas"
-    if not (candidate / "dataset.schema.json").is_file():
-        raise SacrumDataError(
-            f"The dataset schema files are not in '{candidate}'. Set {SCHEMA_DIR_ENV} to the folder "
-            "that holds dataset.schema.json (the 'schemas' folder of the sacrum-nav source)."
-        )
-    return candidate
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise SacrumDataError(f"Cannot read schema file '{path}': {exc}") from exc
-
-
-def read_manifest_schema(schema_dir: Path | None = None) -> dict[str, Any]:
-    """The JSON Schema of dataset.json, from `schemas/dataset.schema.json`."""
-    folder = schema_dir if schema_dir is not None else find_schema_dir()
-    schema: dict[str, Any] = _read_json(folder / "dataset.schema.json")
-    return schema
-
-
-def read_table_schema_file(name: TableName, schema_dir: Path | None = None) -> pa.Schema:
-    """The Arrow schema that `schemas/<name>.arrow.json` describes.
-
-    Raises:
-        SacrumDataError: the file is missing, is not JSON, or names an unknown type.
-    """
-    folder = schema_dir if schema_dir is not None else find_schema_dir()
-    path = folder / f"{name.value}.arrow.json"
-    content = _read_json(path)
-    try:
-        return pa.schema(
-            [
-                pa.field(f["name"], parse_arrow_type(f["type"]), nullable=f["nullable"])
-                for f in content["fields"]
-            ]
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SacrumDataError(f"Schema file '{path}' is malformed: {exc!r}") from exc

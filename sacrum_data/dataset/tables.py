@@ -19,7 +19,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from sacrum_data.dataset.schema import FieldSpec, TableSpec, format_arrow_type
+from sacrum_data.dataset.schema import FORMAT_VERSION, FieldSpec, TableSpec
+from sacrum_data.dataset.schema_files import format_arrow_type
 from sacrum_data.errors import DatasetFormatError
 
 PARQUET_COMPRESSION = "zstd"
@@ -245,13 +246,17 @@ def read_table_file(path: Path) -> pa.Table:
     return table
 
 
-def read_parquet(path: Path, spec: TableSpec) -> pa.Table:
+def read_parquet(path: Path, spec: TableSpec, *, format_version: int = FORMAT_VERSION) -> pa.Table:
     """Read one table file, refusing one whose columns or types differ from the format's.
+
+    A file of an older `format_version` is checked against the table as of that version and read as the
+    current one (`upgrade_table`).
 
     Raises:
         DatasetFormatError: the file cannot be read, has other columns or types, or holds nulls where
             the format has none (names the file).
     """
+    current, spec = spec, spec.as_of(format_version)
     try:
         table = read_table_file(path)
     except (pa.ArrowException, OSError, ValueError) as exc:
@@ -271,7 +276,18 @@ def read_parquet(path: Path, spec: TableSpec) -> pa.Table:
             f"Run: sacrum-data validate {path.parent}"
         )
     # Parquet names list items 'element', Arrow 'item': cast, so that tables read and built compare equal.
-    return table.select(list(spec.names)).replace_schema_metadata(None).cast(spec.schema)
+    table = table.select(list(spec.names)).replace_schema_metadata(None).cast(spec.schema)
+    return upgrade_table(current, table)
+
+
+def upgrade_table(spec: TableSpec, table: pa.Table) -> pa.Table:
+    """A table of an older format version (`TableSpec.as_of`) with the columns added since, each holding
+    the value it stood for in that version (`FieldSpec.before`), in the spec's column order."""
+    for index, field in enumerate(spec.fields):
+        if field.name not in table.column_names:
+            values = pa.array([field.before] * len(table), type=field.type)
+            table = table.add_column(index, field.to_arrow(), values)
+    return table
 
 
 def _edit_positions(

@@ -34,10 +34,9 @@ from sacrum_data.dataset.schema import (
     check_format_version,
     is_valid_subject_id,
     npz_relpath,
-    read_manifest_schema,
-    read_table_schema_file,
 )
-from sacrum_data.dataset.tables import read_table_file, schema_problems
+from sacrum_data.dataset.schema_files import read_manifest_schema, read_table_schema_file
+from sacrum_data.dataset.tables import read_table_file, schema_problems, upgrade_table
 from sacrum_data.errors import DatasetFormatError
 
 _MAX_MESSAGE = 300
@@ -69,7 +68,7 @@ def validate_dataset(path: Path | str) -> list[Problem]:
     if manifest is None:
         return problems
     _check_files(root, manifest, problems)
-    tables = _check_table_files(root, problems)
+    tables = _check_table_files(root, int(manifest["format_version"]), problems)
     grid = _grid_shape(manifest)
     subject_ids = _subject_ids(manifest)
     if grid is not None:
@@ -198,8 +197,9 @@ def _check_files(root: Path, manifest: Mapping[str, Any], problems: list[Problem
         problems.append(Problem(MANIFEST_NAME, "the last history entry's version is not dataset_version"))
 
 
-def _check_table_files(root: Path, problems: list[Problem]) -> dict[TableName, pa.Table]:
-    """Read each table and check it against its schema file; returns the tables that could be read."""
+def _check_table_files(root: Path, format_version: int, problems: list[Problem]) -> dict[TableName, pa.Table]:
+    """Read each table and check it against its schema file as of the dataset's format version; returns
+    the tables that could be read, as the current version has them (older ones: `upgrade_table`)."""
     tables: dict[TableName, pa.Table] = {}
     for name in TableName:
         path = root / name.file
@@ -210,10 +210,10 @@ def _check_table_files(root: Path, problems: list[Problem]) -> dict[TableName, p
         except (pa.ArrowException, OSError, ValueError) as exc:
             problems.append(Problem(name.file, _clip(f"cannot be read as Parquet: {exc}")))
             continue
-        found = schema_problems(read_table_schema_file(name), table.schema)
+        found = schema_problems(read_table_schema_file(name, format_version=format_version), table.schema)
         problems += [Problem(name.file, p) for p in found]
         if not found:
-            tables[name] = table
+            tables[name] = upgrade_table(TABLES[name], table)
     return tables
 
 

@@ -23,12 +23,14 @@ from sacrum_data.dataset.rows import SubjectGrid
 from sacrum_data.dataset.schema import (
     BINS,
     CONVENTIONS,
+    FORMAT_VERSION,
     FRAMES,
     FRAMES_DIR,
     MANIFEST_NAME,
     SUBJECTS,
     HistoryAction,
     TableName,
+    tables_changed_since,
 )
 from sacrum_data.dataset.staged import StagedSubject, read_staged_tables, stage_subject
 from sacrum_data.dataset.subject_plan import (
@@ -133,7 +135,7 @@ class SubjectsWrite:
             "provenance": subjects_provenance(base.get("provenance", {}), staged, subject_ids, tool_version),
         }
         entry = history_entry(action, tool_version, parameters, [*report.added, *report.replaced])
-        entry["summary"] = summarize_subjects(str(action), report)
+        entry["summary"] = summarize_subjects(str(action), report) + _format_note(existing)
         manifest = commit_version(root, plan, base, sections, entry, staging=self.staging)
         return DatasetInfo(
             root,
@@ -213,6 +215,13 @@ def write_subjects(
         )
 
 
+def _format_note(existing: Dataset | None) -> str:
+    """What a history summary adds when the write changes the dataset's format version."""
+    if existing is None or existing.format_version == FORMAT_VERSION:
+        return ""
+    return f"; format version {existing.format_version} -> {FORMAT_VERSION}"
+
+
 def _raise_table_problems(
     root: Path, tables: Mapping[TableName, pa.Table], grid: GridShape, subject_ids: Sequence[str]
 ) -> None:
@@ -262,20 +271,23 @@ def update_tables(
     plan = VersionPlan(
         linked={rel: entry for rel, entry in files.items() if rel.startswith(f"{FRAMES_DIR}/")}
     )
-    plan.linked[FRAMES.name.file] = files.get(FRAMES.name.file)
+    rewrite = tables_changed_since(dataset.format_version)  # an older format's are written in this one
     touched: set[str] = set()
     notes = []
-    for spec, edits in ((BINS, bins), (SUBJECTS, subjects)):
-        if edits is None:
+    for spec, edits in ((BINS, bins), (SUBJECTS, subjects), (FRAMES, None)):
+        if edits is None and spec.name not in rewrite:
             plan.linked[spec.name.file] = files.get(spec.name.file)
             continue
+        plan.tables[spec.name] = dataset.arrow_table(spec.name)
+        if edits is None:
+            continue
         plan.tables[spec.name], changed = apply_edits(
-            spec, dataset.arrow_table(spec.name), edits, context=f"Cannot update {spec.name.file} of '{root}'"
+            spec, plan.tables[spec.name], edits, context=f"Cannot update {spec.name.file} of '{root}'"
         )
         touched |= changed
         notes.append(f"{spec.name.file}: {len(edits)} row(s) given, changed in {sorted(changed) or 'none'}")
     _raise_table_problems(root, plan.tables, dataset.grid_shape, dataset.subject_ids)
     entry = history_entry(action, tool_version, parameters, sorted(touched))
-    entry["summary"] = f"{action}: " + "; ".join(notes)
+    entry["summary"] = f"{action}: " + "; ".join(notes) + _format_note(dataset)
     manifest = commit_version(root, plan, dataset.manifest, {}, entry)
     return DatasetInfo(root, manifest["dataset_version"], dataset.subject_ids, kept=dataset.subject_ids)

@@ -1,10 +1,17 @@
-"""One pass over a subject's frames: the ultrasound region cut out and resized, with times and motion."""
+"""One pass over a subject's frames: the ultrasound region cut out and resized, with times and motion.
+
+Every frame gives its time and its motion; only the frames a caller keeps (those a bin can take) are
+resized whole and held, the others' motion is measured on the same pixels, sampled (`area_samples`).
+The kept images are held in blocks of `BLOCK_FRAMES`, not one array per frame, so that a worker's memory
+goes back as a whole when its subject is done.
+"""
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import av
 import cv2
@@ -12,9 +19,11 @@ import numpy as np
 import numpy.typing as npt
 
 from sacrum_data.errors import RecordingError
+from sacrum_data.ingest.area_samples import AreaSampler, area_sampler
 from sacrum_data.ingest.crop import crop_and_resize, detect_ultrasound_region
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs, find_image_topics
-from sacrum_data.records import CropBox, Int64Array
+from sacrum_data.ingest.keep_frames import KeepFrames
+from sacrum_data.records import BoolArray, CropBox, Float64Array, Int64Array
 from sacrum_data.sources.bags import open_recording
 from sacrum_data.sources.frame_tables import iter_png_frames
 from sacrum_data.sources.frames_in_bag import iter_message_frames
@@ -29,6 +38,45 @@ MOTION_STRIDE = 4
 """Image motion is measured on every 4th pixel of every 4th row: cheap, and enough for speckle."""
 DUPLICATE_FRACTION = 0.1
 """A frame whose motion is below this fraction of the median is a repeat of the one before."""
+CHECKED_FRAMES = 4
+"""The first frames are resized whole and their samples compared with the sampler's before it is used;
+every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
+BLOCK_FRAMES = 256
+
+
+class FrameImages:
+    """The kept frames' images, (H, W) uint8 each, by frame index; `len` counts every decoded frame."""
+
+    def __init__(self, size_hw: tuple[int, int]) -> None:
+        self._size_hw = size_hw
+        self._blocks: list[npt.NDArray[np.uint8]] = []
+        self._slot: dict[int, int] = {}
+        self.n_frames = 0
+        """Frames decoded, kept or not."""
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __getitem__(self, index: int | np.integer[Any]) -> npt.NDArray[np.uint8]:
+        slot = self._slot.get(int(index))
+        if slot is None:
+            raise IndexError(f"frame {index} was decoded but its image was not kept")
+        image: npt.NDArray[np.uint8] = self._blocks[slot // BLOCK_FRAMES][slot % BLOCK_FRAMES]
+        return image
+
+    def __iter__(self) -> Iterator[npt.NDArray[np.uint8]]:
+        return (self[i] for i in sorted(self._slot))
+
+    def holds(self, indices: Int64Array) -> BoolArray:
+        """(K,) whether each of the frames `indices` was kept."""
+        return np.array([int(i) in self._slot for i in indices], dtype=bool)
+
+    def add(self, index: int, image: npt.NDArray[np.uint8]) -> None:
+        slot = len(self._slot)
+        if slot % BLOCK_FRAMES == 0:
+            self._blocks.append(np.empty((BLOCK_FRAMES, *self._size_hw), np.uint8))
+        self._blocks[-1][slot % BLOCK_FRAMES] = image
+        self._slot[index] = slot
 
 
 @dataclass(frozen=True)
@@ -37,8 +85,8 @@ class DecodedFrames:
 
     pts_ns: npt.NDArray[np.int64]
     """Presentation time: the container clock for videos, the robot clock for PNG and bag frames."""
-    images: list[npt.NDArray[np.uint8]]
-    """(H, W) frames at the stored size."""
+    images: FrameImages
+    """(H, W) frames at the stored size: those kept (`decode_frames`' `keep`), by frame index."""
     motion: npt.NDArray[np.float64]
     """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first."""
     duplicate: npt.NDArray[np.bool_]
@@ -61,62 +109,111 @@ def decode_frames(
     *,
     measure_shift: bool = False,
     pose_transform: str | None = None,
+    keep: KeepFrames | None = None,
 ) -> DecodedFrames:
     """Find the ultrasound region (or take session.yaml's), then decode every frame once.
 
     A PLUS sequence's frames are whole (no screen around them) unless session.yaml gives a crop; only
     those whose image and pose transform (`pose_transform`, else session.yaml's, else the one that
-    moves, as the poses are chosen) are OK are decoded.
+    moves, as the poses are chosen) are OK are decoded. `keep` says which frames' images are kept
+    (None: all); times, motion and shifts are the same whichever are.
 
     Raises:
         RecordingError: the source cannot be read, holds no frames, or has no detectable region.
     """
-    total = _expected_count(inputs)
+    total = _expected_count(inputs)  # opens the source first: a truncated video says so here
     box, detected, screen = _crop_box(inputs)
+    sampler = area_sampler((box.h, box.w), size_hw, MOTION_STRIDE)
     named = pose_transform or inputs.session.pose_transform
-    indices: list[int] = []
-    pts: list[int] = []
-    images: list[npt.NDArray[np.uint8]] = []
-    motion: list[float] = []
-    shifts: list[float] = []
-    previous: npt.NDArray[np.float32] | None = None
-    window: npt.NDArray[np.float32] | None = None
-    for frame in _iter_frames(inputs, box=box, pose_transform=named):
-        image = crop_and_resize(frame.gray, CropBox(0, 0, box.w, box.h), size_hw)
-        small = image[::MOTION_STRIDE, ::MOTION_STRIDE].astype(np.float32)
-        motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
-        if measure_shift:
-            if window is None:
-                window = np.asarray(cv2.createHanningWindow((small.shape[1], small.shape[0]), cv2.CV_32F))
-            shifts.append(
-                0.0 if previous is None else float(cv2.phaseCorrelate(previous, small, window)[0][0])
-            )
-        previous = small
-        indices.append(frame.index)
-        pts.append(frame.pts_ns)
-        images.append(image)
-        if progress is not None and len(images) % 250 == 0:
-            progress(len(images), max(total, len(images)))
-    if not images:
-        raise RecordingError(f"'{inputs.frames}' holds no frames.")
-    if progress is not None:
-        progress(len(images), len(images))
-    moves = np.asarray(motion)
+    decode = _Pass(inputs, box, size_hw, measure_shift, named, total)
+    try:
+        pts, indices, moves, shifts, images = decode(sampler, keep, progress)
+    except _SampleMismatchError as mismatch:
+        logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
+        pts, indices, moves, shifts, images = decode(None, keep, progress)
     threshold = DUPLICATE_FRACTION * float(np.median(moves[1:])) if len(moves) > 1 else 0.0
     duplicate = moves <= threshold
     duplicate[0] = False
-    shift = np.asarray(shifts) if measure_shift else np.zeros(len(images))
-    return DecodedFrames(
-        np.asarray(pts, dtype=np.int64),
-        images,
-        moves,
-        duplicate,
-        shift,
-        box,
-        detected,
-        screen,
-        np.asarray(indices, dtype=np.int64),
-    )
+    return DecodedFrames(pts, images, moves, duplicate, shifts, box, detected, screen, indices)
+
+
+class _SampleMismatchError(Exception):
+    """The sampled pixels of a frame differ from those of the frame resized whole (another OpenCV)."""
+
+
+@dataclass(frozen=True)
+class _Pass:
+    """One decode pass over a subject's frames, cut to `box`."""
+
+    inputs: SubjectInputs
+    box: CropBox
+    size_hw: tuple[int, int]
+    measure_shift: bool
+    pose_transform: str | None
+    total: int
+    """The frame count expected (for progress)."""
+
+    def __call__(
+        self,
+        sampler: AreaSampler | None,
+        keep: KeepFrames | None,
+        progress: Callable[[int, int], None] | None,
+    ) -> tuple[Int64Array, Int64Array, Float64Array, Float64Array, FrameImages]:
+        """Presentation times, source indices, motion, shifts (zeros unless measured), kept images."""
+        total = self.total
+        whole, size_hw = CropBox(0, 0, self.box.w, self.box.h), self.size_hw
+        keeps = None if keep is None else keep.start()
+        indices: list[int] = []
+        pts: list[int] = []
+        images = FrameImages(size_hw)
+        motion: list[float] = []
+        shifts: list[float] = []
+        previous: npt.NDArray[np.float32] | None = None
+        window: npt.NDArray[np.float32] | None = None
+        for n, frame in enumerate(
+            _iter_frames(self.inputs, box=self.box, pose_transform=self.pose_transform)
+        ):
+            image = None
+            if sampler is None or n < CHECKED_FRAMES or keeps is None or keeps.likely(n, frame.pts_ns):
+                image = crop_and_resize(frame.gray, whole, size_hw)
+                sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE]
+                if n < CHECKED_FRAMES and sampler and not sampler.matches(frame.gray, image, MOTION_STRIDE):
+                    sampler = None
+                    logger.debug("Sampled pixels differ from the resized frame's: sampler not used.")
+            else:
+                sampled = sampler.sample(frame.gray)
+            small = sampled.astype(np.float32)
+            motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
+            if self.measure_shift:
+                if window is None:
+                    window = np.asarray(cv2.createHanningWindow((small.shape[1], small.shape[0]), cv2.CV_32F))
+                shifts.append(
+                    0.0 if previous is None else float(cv2.phaseCorrelate(previous, small, window)[0][0])
+                )
+            previous = small
+            if keeps is None or keeps(n, frame.pts_ns, motion[-1], shifts[-1] if shifts else 0.0):
+                if image is None:
+                    image = crop_and_resize(frame.gray, whole, size_hw)
+                    if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
+                        raise _SampleMismatchError(f"frame {n}'s sampled pixels differ from its resized ones")
+                images.add(n, image)
+            indices.append(frame.index)
+            pts.append(frame.pts_ns)
+            images.n_frames = n + 1
+            if progress is not None and images.n_frames % 250 == 0:
+                progress(images.n_frames, max(total, images.n_frames))
+        if not pts:
+            raise RecordingError(f"'{self.inputs.frames}' holds no frames.")
+        if progress is not None:
+            progress(len(pts), len(pts))
+        shift = np.asarray(shifts) if self.measure_shift else np.zeros(len(pts))
+        return (
+            np.asarray(pts, dtype=np.int64),
+            np.asarray(indices, dtype=np.int64),
+            np.asarray(motion),
+            shift,
+            images,
+        )
 
 
 def _crop_box(inputs: SubjectInputs) -> tuple[CropBox, bool, tuple[int, int]]:

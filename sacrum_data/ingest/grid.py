@@ -11,7 +11,15 @@ from sacrum_data.ingest.settings import Sampling
 from sacrum_data.ingest.sweeps import SweepLayout
 from sacrum_data.records import BoolArray, Float64Array, Int64Array
 
-__all__ = ["BinSelection", "FramePlacement", "GridConfig", "Sampling", "place_frames", "select_bin_frames"]
+__all__ = [
+    "REACH_SEGMENTS",
+    "BinSelection",
+    "FramePlacement",
+    "GridConfig",
+    "Sampling",
+    "place_frames",
+    "select_bin_frames",
+]
 
 
 @dataclass(frozen=True)
@@ -23,7 +31,15 @@ class GridConfig:
     frames_per_bin: int = 5
     sampling: Sampling = Sampling.NEAREST
     allow_repeat: bool = False
-    """Fill a bin short of distinct frames by repeating them (flagged) instead of failing."""
+    """Fill a bin that stays short (too few frames within reach, or in it with strict_bins) by
+    repeating its frames (flagged) instead of failing."""
+    strict_bins: bool = False
+    """Take a bin's frames from the bin alone, never from past its edges."""
+
+
+REACH_SEGMENTS = 0.5
+"""How far past its edges a bin short of distinct frames takes the nearest ones, in segments: at most
+to the neighbouring bin's centre, so a borrowed frame is never a whole bin away."""
 
 
 @dataclass(frozen=True)
@@ -45,11 +61,15 @@ class BinSelection:
     distance_mm: Float64Array
     """Distance of each chosen frame from the segment centre along the path, (rows, cols, k)."""
     n_candidates: Int64Array
-    """Distinct frames the bin had to choose from, (rows, cols)."""
+    """Distinct frames placed in the bin, (rows, cols)."""
     repeated: BoolArray
-    """The bin repeats frames because it had fewer than k, (rows, cols)."""
+    """The bin holds a frame more than once (allow_repeat), (rows, cols)."""
     center_mm: Float64Array
     """Centre of each segment on its sweep's path, (rows, cols, 3)."""
+    n_outside: Int64Array
+    """Chosen frames (slots) placed in another bin of the sweep, past this one's edge, (rows, cols)."""
+    outside_mm: Float64Array
+    """How far the furthest of them lies past the bin's edge along the path, 0.0 if none, (rows, cols)."""
 
 
 def place_frames(
@@ -75,39 +95,75 @@ def select_bin_frames(
 ) -> BinSelection:
     """Choose `frames_per_bin` frames per bin among the distinct frames placed in it.
 
+    A bin with fewer takes, as the authors did, the distinct frames of its sweep nearest its centre,
+    some of them past its edges (at most REACH_SEGMENTS; counted in `n_outside` and `outside_mm`); such
+    a frame may then also be stored in the neighbouring bin. `strict_bins` keeps to the bin's own frames.
+
     Raises:
-        GridError: if a bin has fewer distinct candidates than needed and repeats are not allowed;
-            the message names the subject and every short bin.
+        GridError: if a bin has fewer distinct frames within reach than needed and repeats are not
+            allowed (or none at all); the message names the subject and every short bin.
     """
     rows, cols, k = len(layout.sweeps), config.cols, config.frames_per_bin
     frame = np.zeros((rows, cols, k), dtype=np.int64)
     distance = np.zeros((rows, cols, k))
-    n_candidates = np.zeros((rows, cols), dtype=np.int64)
+    n_candidates, n_outside = np.zeros((2, rows, cols), dtype=np.int64)
+    outside_mm = np.zeros((rows, cols))
     center = np.zeros((rows, cols, 3))
     short: list[str] = []
     for sweep in layout.sweeps:
-        seg = sweep.length_mm / cols
+        r, seg = sweep.row, sweep.length_mm / cols
         centres = (np.arange(cols, dtype=np.float64) + 0.5) * seg
-        center[sweep.row] = sweep.position_at_arc_mm(centres)
-        on_row = np.flatnonzero((placement.row == sweep.row) & distinct)
+        center[r] = sweep.position_at_arc_mm(centres)
+        on_row = np.flatnonzero((placement.row == r) & distinct)
         for c in range(cols):
-            idx = on_row[placement.col[on_row] == c]
-            n_candidates[sweep.row, c] = len(idx)
-            if len(idx) < k and not config.allow_repeat:
-                short.append(f"({sweep.row},{c}): {len(idx)}")
+            idx, sampling = _pool(placement, on_row, c, seg, config)
+            n_candidates[r, c] = np.count_nonzero(placement.col[on_row] == c)
+            if len(idx) == 0 or (len(idx) < k and not config.allow_repeat):
+                short.append(f"({r},{c}): {len(idx)}")
                 continue
-            if len(idx) == 0:
-                short.append(f"({sweep.row},{c}): 0")
-                continue
-            chosen = _choose(placement.arc_mm[idx], centres[c], seg, k, config.sampling)
-            frame[sweep.row, c] = idx[chosen]
-            distance[sweep.row, c] = np.abs(placement.arc_mm[idx[chosen]] - centres[c])
+            frame[r, c] = idx[_choose(placement.arc_mm[idx], centres[c], seg, k, sampling)]
+            arcs, outside = placement.arc_mm[frame[r, c]], placement.col[frame[r, c]] != c
+            distance[r, c] = np.abs(arcs - centres[c])
+            n_outside[r, c] = np.count_nonzero(outside)
+            past = np.maximum(c * seg - arcs, arcs - (c + 1) * seg)
+            outside_mm[r, c] = max(0.0, float(past[outside].max(initial=0.0)))
     if short:
-        raise GridError(
-            f"Subject '{subject}': {len(short)} bins have fewer than {k} distinct frames "
-            f"(row,col: count) {', '.join(short)}. Sweep slower or pass --allow-repeat to repeat frames."
+        raise GridError(_short_message(subject, k, short, config))
+    repeated = (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
+    return BinSelection(frame, distance, n_candidates, repeated, center, n_outside, outside_mm)
+
+
+def _pool(
+    placement: FramePlacement, on_row: Int64Array, col: int, segment_mm: float, config: GridConfig
+) -> tuple[Int64Array, Sampling]:
+    """The distinct frames (indices) bin `col` chooses from, and how: its own when it has enough (or
+    with strict_bins), else the nearest of its sweep's within reach, by distance to its centre."""
+    own = on_row[placement.col[on_row] == col]
+    if len(own) >= config.frames_per_bin or config.strict_bins:
+        return own, config.sampling
+    arc = placement.arc_mm[on_row]
+    low, high = (col - REACH_SEGMENTS) * segment_mm, (col + 1 + REACH_SEGMENTS) * segment_mm
+    return on_row[(arc >= low) & (arc <= high)], Sampling.NEAREST
+
+
+def _short_message(subject: str, k: int, short: list[str], config: GridConfig) -> str:
+    """What a grid with bins short of frames says: which bins, and what would fill them."""
+    reach = "" if config.strict_bins else f" within {REACH_SEGMENTS:g} segment of their edges"
+    if config.allow_repeat:
+        what, advice = "no distinct frame", "Sweep slower, or look for a gap in the poses or the video"
+    else:
+        what, advice = (
+            f"fewer than {k} distinct frames",
+            "Sweep slower or pass --allow-repeat to repeat frames",
         )
-    return BinSelection(frame, distance, n_candidates, n_candidates < k, center)
+    if config.strict_bins:
+        advice += (
+            " (or leave out --strict-bins: by default a short bin takes the nearest frames past its edges)"
+        )
+    return (
+        f"Subject '{subject}': {len(short)} bins have {what}{reach} (row,col: count) "
+        f"{', '.join(short)}. {advice}."
+    )
 
 
 def _choose(

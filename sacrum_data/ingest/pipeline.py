@@ -19,11 +19,12 @@ import numpy as np
 from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
-from sacrum_data.ingest.clock.choice import clock_is_estimated, time_frames
-from sacrum_data.ingest.decode import decode_frames
+from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
+from sacrum_data.ingest.decode import DecodedFrames, decode_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
 from sacrum_data.ingest.grid import place_frames, select_bin_frames
+from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.probe_track import find_layout, read_probe_track
 from sacrum_data.ingest.report import (
     IngestResult,
@@ -32,10 +33,11 @@ from sacrum_data.ingest.report import (
     SubjectOutcome,
     SubjectReport,
 )
-from sacrum_data.ingest.settings import IngestConfig, resolve
+from sacrum_data.ingest.settings import IngestConfig, SubjectSettings, resolve
 from sacrum_data.ingest.subject_rows import ingested_grid
+from sacrum_data.ingest.sweeps import SweepLayout
 from sacrum_data.parallel import run_each, run_parallel
-from sacrum_data.records import Progress
+from sacrum_data.records import BoolArray, Int64Array, PoseTrack, Progress
 from sacrum_data.sources.frame_tables import read_frame_timestamps
 
 logger = logging.getLogger(__name__)
@@ -70,12 +72,15 @@ def ingest_subject(
     layout = find_layout(inputs, track, settings)
     # A bad sidecar is reported before the long decode, not after it.
     stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
+    estimated = clock_is_estimated(inputs)
+    known = recorded_frame_times(inputs, settings, stamps)
     decoded = decode_frames(
         inputs,
         config.frame_size_hw,
         progress,
-        measure_shift=clock_is_estimated(inputs),
+        measure_shift=estimated,
         pose_transform=settings.pose_transform,
+        keep=_keep_rule(track, layout, known, config, estimated),
     )
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
@@ -96,6 +101,7 @@ def ingest_subject(
         )
     except GridError as error:
         raise GridError(f"'{inputs.frames}': {error}") from error
+    decoded = _with_chosen_images(inputs, settings, decoded, selection.frame)
     report = SubjectReport(
         subject_id=inputs.subject_id,
         n_video_frames=len(decoded.images),
@@ -105,6 +111,8 @@ def ingest_subject(
         sync=replace(sync, frame_time_ns=np.empty(0, dtype=np.int64)),
         n_sweeps=len(layout.sweeps),
         repeated_bins=int(selection.repeated.sum()),
+        outside_bins=int(np.count_nonzero(selection.n_outside)),
+        max_outside_mm=float(selection.outside_mm.max(initial=0.0)),
         crop=decoded.crop.as_list(),
         crop_detected=decoded.crop_detected,
         pose_source=track.source.label,
@@ -124,6 +132,36 @@ def ingest_subject(
         sources=sources if sources is not None else subject_sources(inputs),
     )
     return SubjectOutcome(grid, report)
+
+
+def _keep_rule(
+    track: PoseTrack, layout: SweepLayout, known_ns: Int64Array | None, config: IngestConfig, estimated: bool
+) -> KeepFrames | None:
+    """Which frames' images the decode keeps (`keep_frames`): with frame times known before decoding,
+    those posed on a sweep; with a clock to estimate, those near where the image slides; else all."""
+    if known_ns is not None:
+        position, _, valid = interpolate_poses(track, known_ns, int(config.max_pose_gap_ms * 1e6))
+        candidates: BoolArray = place_frames(layout, known_ns, position, valid, config.cols).row >= 0
+        return KeepFrames(candidates=candidates)
+    return KeepFrames(near_slide=True) if estimated else None
+
+
+def _with_chosen_images(
+    inputs: SubjectInputs, settings: SubjectSettings, decoded: DecodedFrames, chosen: Int64Array
+) -> DecodedFrames:
+    """`decoded` with the images of every chosen frame: as decoded, or from a second pass where the decode's
+    guess (`keep_frames`) left out some chosen frame's image."""
+    wanted = np.unique(chosen)
+    missing = int((~decoded.images.holds(wanted)).sum())
+    if not missing:
+        return decoded
+    logger.info("%s: %d chosen frames were not kept; decoding again for them", inputs.subject_id, missing)
+    chosen_only = np.zeros(len(decoded.pts_ns), dtype=bool)
+    chosen_only[wanted] = True
+    keep = KeepFrames(candidates=chosen_only, skip_repeats=False)
+    size_hw = settings.config.frame_size_hw
+    again = decode_frames(inputs, size_hw, pose_transform=settings.pose_transform, keep=keep)
+    return replace(decoded, images=again.images)
 
 
 def subject_sources(inputs: SubjectInputs) -> tuple[SourceFile, ...]:

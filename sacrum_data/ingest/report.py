@@ -27,6 +27,10 @@ class SubjectReport:
     pose_start_ns: int
     """First pose stamp: the clock offset is shown relative to it."""
     notes: tuple[str, ...] = ()
+    outside_bins: int = 0
+    """Bins short of distinct frames that took the nearest ones past their edges."""
+    max_outside_mm: float = 0.0
+    """How far past its bin's edge the furthest of those frames lies, mm."""
 
 
 @dataclass(frozen=True)

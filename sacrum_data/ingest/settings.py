@@ -79,7 +79,14 @@ class IngestConfig:
         },
     )
     allow_repeat: bool = _doc(
-        "Repeat frames in bins short of distinct ones (flagged) instead of failing.", False
+        "Fill a bin short of distinct frames (counting those past its edges, unless --strict-bins) by "
+        "repeating them (flagged) instead of failing.",
+        False,
+    )
+    strict_bins: bool = _doc(
+        "Refuse a bin short of distinct frames instead of taking the nearest ones just past its edges "
+        "(the authors' rule, flagged in bins.parquet).",
+        False,
     )
     frame_size_hw: tuple[int, int] = _doc(
         "Stored frame size HEIGHTxWIDTH (the authors' loader used 272x258).", DEFAULT_FRAME_SIZE_HW
@@ -173,7 +180,13 @@ class SubjectSettings:
         from sacrum_data.ingest.grid import GridConfig
 
         config = self.config
-        return GridConfig(config.cols, config.frames_per_bin, config.sampling, config.allow_repeat)
+        return GridConfig(
+            config.cols,
+            config.frames_per_bin,
+            config.sampling,
+            allow_repeat=config.allow_repeat,
+            strict_bins=config.strict_bins,
+        )
 
 
 def resolve(config: IngestConfig, session: SessionSettings) -> SubjectSettings:

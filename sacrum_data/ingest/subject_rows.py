@@ -45,7 +45,13 @@ def ingested_grid(
     frames = np.stack([decoded.images[i] for i in index.reshape(-1)]).reshape(
         rows, cols, k, *config.frame_size_hw
     )
-    bins = BinRows(selection.center_mm, selection.n_candidates, selection.repeated)
+    bins = BinRows(
+        selection.center_mm,
+        selection.n_candidates,
+        selection.repeated,
+        frames_outside=selection.n_outside,
+        outside_mm=selection.outside_mm,
+    )
     frame_rows = FrameRows(
         source_frame_index=index if decoded.source_index is None else decoded.source_index[index],
         timestamp_ns=sync.frame_time_ns[index],
@@ -74,10 +80,13 @@ def ingested_grid(
 
 
 def subject_flags(report: SubjectReport, sync: SyncResult, config: IngestConfig) -> list[str]:
-    """The subjects row's flags: repeated frames, an estimated (or weak) clock, gaps in the poses."""
+    """The subjects row's flags: repeated frames, frames past a bin's edge, an estimated (or weak)
+    clock, gaps in the poses."""
     flags = []
     if report.repeated_bins:
         flags.append("repeated-frames")
+    if report.outside_bins:
+        flags.append("frames-past-edge")
     if sync.method == SyncMethod.IMAGE_MOTION:
         flags.append("clock-estimated")
         if config.accept_sync and sync.confidence < SyncConfig().min_confidence:

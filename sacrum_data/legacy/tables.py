@@ -169,6 +169,9 @@ def grid_rows(
         n_candidates=distinct,
         repeated=distinct < k,
         labels=_label_columns(goals, rows, cols),
+        # The published files do not say where a bin's edges were, so no frame is known to lie past them.
+        frames_outside=np.zeros((rows, cols), dtype=np.int32),
+        outside_mm=np.zeros((rows, cols)),
     )
     frame_rows = FrameRows(
         source_frame_index=numbers,

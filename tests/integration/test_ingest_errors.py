@@ -305,11 +305,47 @@ def test_sidecar_shorter_than_the_video(case: Case) -> None:
 
 def test_bin_short_of_frames(case: Case) -> None:
     """Frame times stretched to twice their spacing, as from a grabber at half the rate: every sweep
-    gets half the frames, and bins fewer than 5."""
+    gets half the frames and loses its ends, and bins have fewer than 5 even past their edges."""
     sidecar = _sidecar(case.subject)
     stamps = _read_sidecar(sidecar)
     _write_sidecar(sidecar, [stamps[0] + 2 * (t - stamps[0]) for t in stamps])
-    case.assert_fails("S02", "fewer than 5", "--allow-repeat")
+    case.assert_fails(
+        "S02", "fewer than 5 distinct frames within 0.5 segment of their edges", "--allow-repeat"
+    )
+
+
+def test_a_pose_gap_leaves_a_bin_short_which_takes_frames_past_its_edges(case: Case) -> None:
+    """Poses missing over the middle of bin (5, 7) (as in a real recording's gap): its frames there have
+    no pose. --strict-bins refuses the subject; by default the bin takes the nearest frames of its
+    sweep just past its edges, and the summary and bins.parquet say so."""
+    frames = pd.read_parquet(case.grids / "frames.parquet")
+    bins = pd.read_parquet(case.grids / "bins.parquet")
+    stored = np.sort(frames[(frames.row == 5) & (frames.col == 7)].timestamp_ns.to_numpy())
+    n_frames = int(bins[(bins.row == 5) & (bins.col == 7)].n_candidates.iloc[0])
+    half_ns = (n_frames - 3) * int(np.median(np.diff(stored))) // 2  # leaves about 3 frames posed
+    centre_ns = int(stored.mean())
+    _rewrite_bag(
+        case.subject,
+        lambda messages: [
+            m for m in messages if m.topic != POSE_TOPIC or abs(_stamp_ns(m) - centre_ns) > half_ns
+        ],
+    )
+    gap = ("--max-pose-gap-ms", "60")  # below the gap, above the poses' 10 ms spacing
+    case.assert_fails("S02", r"(5,7)", "--strict-bins", args=(*gap, "--strict-bins"))
+    result = case.ingest(*gap)
+    assert result.exit_code == 0, result.output
+    found = re.search(r"S02: 1 bin takes frames past its edge \(max (\d+\.\d) mm\)", result.stdout)
+    assert found, result.output
+    after = pd.read_parquet(case.grids / "bins.parquet")
+    short = after[(after.subject_id == "S02") & (after.row == 5) & (after.col == 7)].iloc[0]
+    assert short.n_candidates < 5
+    assert short.frames_outside == 5 - short.n_candidates
+    segment_mm = 120.0 / 15  # the tiny preset's sweeps
+    assert 0.0 < short.outside_mm <= segment_mm / 2
+    assert float(found.group(1)) == pytest.approx(short.outside_mm, abs=0.05)
+    assert int((after.frames_outside > 0).sum()) == 1
+    subjects = pd.read_parquet(case.grids / "subjects.parquet")
+    assert "frames-past-edge" in list(subjects[subjects.subject_id == "S02"]["flags"].iloc[0])
 
 
 # --- the pose recording ----------------------------------------------------------------------------

@@ -4,6 +4,8 @@ latency."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from sacrum_data.errors import SyncError
 from sacrum_data.ingest.clock.motion import sync_from_motion
 from sacrum_data.ingest.clock.recorded import apply_latency, sync_from_start, sync_from_timestamps
@@ -20,6 +22,18 @@ def clock_is_estimated(inputs: SubjectInputs) -> bool:
     """Whether the frames' clock must be estimated from image motion (nothing recorded or given)."""
     recorded = inputs.timestamps is not None or inputs.frame_kind != FrameSourceKind.VIDEO
     return not recorded and inputs.session.video_start_ns is None
+
+
+def recorded_frame_times(
+    inputs: SubjectInputs, settings: SubjectSettings, stamps: Int64Array | None
+) -> Int64Array | None:
+    """The frames' robot-clock times where they are known before a frame is decoded: a timestamps
+    sidecar's (`stamps`, read already), less a known latency, as `time_frames` gives them; else None."""
+    if inputs.timestamps is None or stamps is None:
+        return None
+    times = stamps.astype(np.int64)
+    latency_ms = settings.video_latency_ms
+    return times - round(latency_ms * 1e6) if latency_ms else times
 
 
 def time_frames(

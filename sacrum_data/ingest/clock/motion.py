@@ -4,8 +4,7 @@ and in the air, matched against the sweeps; pinned at the sweeps' edges."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import median_filter
-from scipy.signal import correlate
+import scipy.fft
 
 from sacrum_data.errors import SyncError
 from sacrum_data.ingest.clock.anchors import find_anchors
@@ -161,7 +160,7 @@ def edge_corrections(
         Robot-clock times of the sweeps' starts and stops (2K,), increasing, and the lag of the frame
         times there (2K,), ns.
     """
-    smooth = median_filter(motion.astype(np.float64), size=5, mode="nearest")
+    smooth = median_of_5(motion.astype(np.float64))
     low, high = np.percentile(smooth, [10, 90])
     moving = smooth > low + 0.5 * (high - low)
     steady = _holds(moving, 3)
@@ -209,7 +208,7 @@ def _first_in(
 
 def _image_signal(video_s: Float64Array, motion: Float64Array) -> Float64Array:
     """Image motion on the uniform grid, robustly normalised; duplicate frames filtered out."""
-    smooth = median_filter(motion.astype(np.float64), size=5, mode="nearest")
+    smooth = median_of_5(motion.astype(np.float64))
     low, high = np.percentile(smooth, [10, 90])
     level = np.clip((smooth - low) / max(high - low, 1e-9), 0.0, 1.0)
     grid = np.arange(0.0, video_s[-1], GRID_S)
@@ -230,7 +229,7 @@ def _sweep_signal(layout: SweepLayout, t0_ns: int) -> Float64Array:
 
 def _best_lag(image: Float64Array, robot: Float64Array) -> tuple[int, float]:
     """Lag (grid steps) of the robot signal into the image signal, and the next-best peak's ratio."""
-    corr = correlate(image, robot, mode="full", method="fft")
+    corr = cross_correlation(image, robot)
     lags = np.arange(-len(robot) + 1, len(image))
     best = int(np.argmax(corr))
     away = np.abs(lags - lags[best]) > EDGE_S / GRID_S
@@ -238,6 +237,29 @@ def _best_lag(image: Float64Array, robot: Float64Array) -> tuple[int, float]:
     near = np.abs(lags - lags[best]) <= EDGE_S / GRID_S
     centre = _plateau_centre(lags[near], corr[near])
     return -round(centre), max(second, 0.0) / max(float(corr[best]), 1e-12)
+
+
+def median_of_5(values: Float64Array) -> Float64Array:
+    """Running median of 5 values, the ends repeated: `scipy.ndimage.median_filter(values, 5,
+    mode="nearest")`, value for value, without importing scipy.ndimage in every ingest process."""
+    window = np.lib.stride_tricks.sliding_window_view(np.pad(values, 2, mode="edge"), 5)
+    smooth: Float64Array = np.median(window, axis=1)
+    return smooth
+
+
+def cross_correlation(a: Float64Array, b: Float64Array) -> Float64Array:
+    """Full cross-correlation of `a` with `b` through the FFT: `scipy.signal.correlate(a, b, "full",
+    "fft")` bit for bit (the same transforms of the same lengths), without importing scipy.signal
+    (35 MB and most of the import time of an ingest process)."""
+    if a.size == 0 or b.size == 0:
+        return np.array([])
+    if a.size == 1 or b.size == 1:
+        return a * b[::-1]
+    n = a.size + b.size - 1
+    size = [scipy.fft.next_fast_len(n, True)]
+    spectrum = scipy.fft.rfftn(a, size, axes=[0]) * scipy.fft.rfftn(b[::-1], size, axes=[0])
+    full: Float64Array = scipy.fft.irfftn(spectrum, size, axes=[0])[:n].copy()
+    return full
 
 
 def _overlap_correlation(image: Float64Array, robot: Float64Array, lag: int) -> float:

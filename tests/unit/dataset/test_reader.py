@@ -45,9 +45,9 @@ def _set_format_version(root: Path, version: object) -> None:
 
 
 def test_newer_format_version_says_upgrade(tiny: Path) -> None:
-    _set_format_version(tiny, 2)
+    _set_format_version(tiny, 3)
     with pytest.raises(
-        DatasetFormatError, match=r"is format version 2; this sacrum-nav reads version 1\. Upgrade"
+        DatasetFormatError, match=r"is format version 3; this sacrum-nav reads versions 1 to 2\. Upgrade"
     ):
         open_dataset(tiny)
 

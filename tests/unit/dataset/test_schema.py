@@ -13,9 +13,13 @@ from hypothesis import strategies as st
 
 from sacrum_data.dataset.schema import (
     FORMAT_VERSION,
+    READABLE_FORMAT_VERSIONS,
     TABLES,
     TableName,
     check_format_version,
+    tables_changed_since,
+)
+from sacrum_data.dataset.schema_files import (
     describe_table,
     find_schema_dir,
     format_arrow_type,
@@ -60,7 +64,8 @@ def test_manifest_schema_is_valid_json_schema_2020_12() -> None:
     schema = read_manifest_schema()
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     jsonschema.Draft202012Validator.check_schema(schema)
-    assert schema["properties"]["format_version"]["const"] == FORMAT_VERSION
+    assert schema["properties"]["format_version"]["enum"] == list(READABLE_FORMAT_VERSIONS)
+    assert READABLE_FORMAT_VERSIONS[-1] == FORMAT_VERSION
 
 
 def test_label_columns_are_nullable_and_editable() -> None:
@@ -92,8 +97,28 @@ def test_type_strings_read_as_documented() -> None:
 
 
 def test_newer_format_version_says_upgrade(tmp_path: Path) -> None:
-    with pytest.raises(DatasetFormatError, match=r"format version 2.*Upgrade sacrum-nav"):
-        check_format_version(tmp_path / "dataset.json", {"format": "sacrum-nav-grid", "format_version": 2})
+    with pytest.raises(
+        DatasetFormatError, match=r"format version 3.*reads versions 1 to 2.*Upgrade sacrum-nav"
+    ):
+        check_format_version(tmp_path / "dataset.json", {"format": "sacrum-nav-grid", "format_version": 3})
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_format_versions_1_and_2_are_read(tmp_path: Path, version: int) -> None:
+    check_format_version(tmp_path / "dataset.json", {"format": "sacrum-nav-grid", "format_version": version})
+
+
+def test_version_1_bins_lack_the_columns_of_borrowed_frames() -> None:
+    bins = TABLES[TableName.BINS]
+    added = [f.name for f in bins.fields if f not in bins.as_of(1).fields]
+    assert added == ["frames_outside", "outside_mm"]
+    assert [bins.field(name).before for name in added] == [0, 0.0]
+    assert tables_changed_since(1) == (TableName.BINS,)
+    assert tables_changed_since(FORMAT_VERSION) == ()
+    assert read_table_schema_file(TableName.BINS, format_version=1).equals(bins.as_of(1).schema)
+    assert read_table_schema_file(TableName.SUBJECTS, format_version=1).equals(
+        TABLES[TableName.SUBJECTS].schema
+    )
 
 
 def test_older_format_version_prints_the_migrate_command(tmp_path: Path) -> None:

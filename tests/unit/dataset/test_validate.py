@@ -60,7 +60,7 @@ def test_a_flipped_byte_in_a_data_file_is_reported_with_its_name(
     [
         ('"summary": "ingest: added 2', '"summary": "ingest: added 3'),
         ('"rows": 3', '"rows": 4'),
-        ('"format_version": 1', '"format_version": 2'),
+        ('"format_version": 2', '"format_version": 1'),
         ('"bytes": 1', '"bytes": 2'),
         ("  ", "\t"),
         ('"frames_per_bin": 2', '"frames_per_bin": "2"'),
@@ -77,9 +77,9 @@ def test_an_edit_of_dataset_json_is_reported(tiny: Path, old: str, new: str) -> 
 
 
 def test_a_newer_format_version_says_upgrade(tiny: Path) -> None:
-    rewrite_manifest(tiny, lambda m: m.__setitem__("format_version", 2))
+    rewrite_manifest(tiny, lambda m: m.__setitem__("format_version", 3))
     assert [p.message for p in validate_dataset(tiny)] == [
-        f"'{tiny / 'dataset.json'}' is format version 2; this sacrum-nav reads version 1. "
+        f"'{tiny / 'dataset.json'}' is format version 3; this sacrum-nav reads versions 1 to 2. "
         "Upgrade sacrum-nav (pip install -U sacrum-nav)."
     ]
 

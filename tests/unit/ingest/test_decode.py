@@ -12,9 +12,11 @@ import numpy.typing as npt
 import pytest
 
 from sacrum_data.errors import RecordingError
+from sacrum_data.ingest.area_samples import area_sampler
 from sacrum_data.ingest.crop import crop_and_resize
-from sacrum_data.ingest.decode import decode_frames
+from sacrum_data.ingest.decode import BLOCK_FRAMES, MOTION_STRIDE, FrameImages, decode_frames
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
+from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.session import SessionSettings
 from sacrum_data.records import CropBox
 from sacrum_data.synth.video_writer import GrabberVideoWriter, VideoCodec
@@ -102,6 +104,38 @@ def test_the_image_region_is_found_and_stored_at_the_asked_size(recording: Recor
     for i in (0, 17, N_FRAMES - 1):
         np.testing.assert_array_equal(decoded.images[i], crop_and_resize(recording.frames[i], BOX, (50, 48)))
     assert calls == [(N_FRAMES, N_FRAMES)]
+
+
+def test_only_the_kept_frames_images_are_made_and_nothing_else_changes(recording: Recording) -> None:
+    size_hw = (37, 41)  # not whole-number factors of the box: the other frames' motion is sampled
+    assert area_sampler((BOX.h, BOX.w), size_hw, MOTION_STRIDE) is not None
+    inputs = video_inputs(recording.h264)
+    every = decode_frames(inputs, size_hw, measure_shift=True)
+    on_sweeps = np.zeros(N_FRAMES, dtype=bool)
+    on_sweeps[5:30:3] = True
+    some = decode_frames(
+        inputs, size_hw, measure_shift=True, keep=KeepFrames(candidates=on_sweeps, skip_repeats=False)
+    )
+    for field in ("pts_ns", "motion", "duplicate", "shift_px", "source_index"):
+        np.testing.assert_array_equal(getattr(some, field), getattr(every, field))
+    assert len(some.images) == N_FRAMES
+    np.testing.assert_array_equal(some.images.holds(np.arange(N_FRAMES)), on_sweeps)
+    for i in np.flatnonzero(on_sweeps):
+        np.testing.assert_array_equal(some.images[i], every.images[i])
+    with pytest.raises(IndexError, match="frame 4 "):
+        some.images[4]
+
+
+def test_kept_images_are_held_in_blocks_and_read_back_by_frame_index() -> None:
+    images = FrameImages((3, 2))
+    kept = list(range(0, 3 * BLOCK_FRAMES, 2))
+    for i in kept:
+        images.add(i, np.full((3, 2), i % 251, np.uint8))
+    images.n_frames = 3 * BLOCK_FRAMES
+    assert len(images) == 3 * BLOCK_FRAMES
+    assert [int(image[0, 0]) for image in images] == [i % 251 for i in kept]
+    assert int(images[2 * BLOCK_FRAMES + 2][2, 1]) == (2 * BLOCK_FRAMES + 2) % 251
+    assert images.holds(np.array([0, 1, 2])).tolist() == [True, False, True]
 
 
 def test_times_are_the_container_clock(recording: Recording) -> None:

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from sacrum_data.errors import GridError
 from sacrum_data.ingest.grid import (
+    REACH_SEGMENTS,
     BinSelection,
     FramePlacement,
     GridConfig,
@@ -19,6 +20,8 @@ from sacrum_data.ingest.grid import (
     place_frames,
     select_bin_frames,
 )
+from sacrum_data.ingest.session import SessionSettings
+from sacrum_data.ingest.settings import IngestConfig, resolve
 from sacrum_data.ingest.sweeps import Sweep, SweepLayout
 
 FloatArray = npt.NDArray[np.float64]
@@ -265,7 +268,7 @@ def test_spread_takes_the_frames_nearest_evenly_spaced_points() -> None:
     assert chosen_arcs(placement, nearest, 0, 0) == [4.1, 4.6, 5.1, 5.6, 6.1]
 
 
-def test_bins_short_of_distinct_frames_are_an_error_naming_every_one() -> None:
+def test_with_strict_bins_bins_short_of_distinct_frames_are_an_error_naming_every_one() -> None:
     layout = straight_layout(n_sweeps=2)
     rows_arcs = (
         [(0, 0.5 + k) for k in range(9)]
@@ -279,38 +282,146 @@ def test_bins_short_of_distinct_frames_are_an_error_naming_every_one() -> None:
     distinct = np.ones(len(placement.row), bool)
     message = (
         r"^Subject 'S07': 2 bins have fewer than 5 distinct frames \(row,col: count\) \(0,1\): 3, "
-        r"\(1,0\): 4\. Sweep slower or pass --allow-repeat to repeat frames\.$"
+        r"\(1,0\): 4\. Sweep slower or pass --allow-repeat to repeat frames \(or leave out --strict-bins: "
+        r"by default a short bin takes the nearest frames past its edges\)\.$"
     )
     with pytest.raises(GridError, match=message):
-        select_bin_frames(layout, placement, distinct, GridConfig(cols=3), "S07")
+        select_bin_frames(layout, placement, distinct, GridConfig(cols=3, strict_bins=True), "S07")
+    # By default both bins take the nearest frames of their sweeps, past their edges.
+    selection = select_bin_frames(layout, placement, distinct, GridConfig(cols=3), "S07")
+    assert selection.n_outside.tolist() == [[0, 2, 0], [1, 0, 0]]
 
 
-def test_allow_repeat_cycles_the_frames_of_a_short_bin_and_flags_it() -> None:
+SHORT_MIDDLE = [(0, 0.5 + k) for k in range(9)] + [(0, 12.0), (0, 13.5), (0, 15.0), (0, 18.0)] + FULL_BINS[6:]
+"""Bin (0, 1) holds four frames; its neighbours nine (0.5 .. 8.5 mm) and six (20.5 .. 28 mm)."""
+
+
+def test_a_short_bin_takes_the_nearest_frames_past_its_edge_and_says_how_far() -> None:
+    layout = straight_layout()
+    placement = frames_at(layout, SHORT_MIDDLE)
+    distinct = np.ones(len(placement.row), bool)
+    selection = select_bin_frames(layout, placement, distinct, GridConfig(cols=3), "S01")
+    # The fifth frame nearest the centre (15 mm) is 20.5 mm, in bin (0, 2), 0.5 mm past the edge at 20.
+    assert chosen_arcs(placement, selection, 0, 1) == [12.0, 13.5, 15.0, 18.0, 20.5]
+    np.testing.assert_allclose(selection.distance_mm[0, 1], [3.0, 1.5, 0.0, 3.0, 5.5], atol=1e-9)
+    assert selection.n_candidates.tolist() == [[9, 4, 6]]
+    assert selection.n_outside.tolist() == [[0, 1, 0]]
+    np.testing.assert_allclose(selection.outside_mm, [[0.0, 0.5, 0.0]], atol=1e-9)
+    assert not selection.repeated.any()
+    # The bins with enough frames keep to their own.
+    assert chosen_arcs(placement, selection, 0, 2) == [22.0, 23.5, 25.0, 26.5, 28.0]
+
+
+def test_strict_bins_refuses_the_short_bin_and_says_what_the_default_does() -> None:
+    layout = straight_layout()
+    placement = frames_at(layout, SHORT_MIDDLE)
+    distinct = np.ones(len(placement.row), bool)
+    with pytest.raises(GridError, match=r"\(0,1\): 4\. .*leave out --strict-bins: by default"):
+        select_bin_frames(layout, placement, distinct, GridConfig(cols=3, strict_bins=True), "S01")
+
+
+def test_an_empty_bin_takes_frames_from_both_sides_one_shared_with_a_neighbour() -> None:
+    layout = straight_layout()
+    placement = frames_at(layout, [(0, 0.25 + k) for k in range(9)] + FULL_BINS[6:])
+    distinct = np.ones(len(placement.row), bool)
+    selection = select_bin_frames(layout, placement, distinct, GridConfig(cols=3), "S01")
+    assert chosen_arcs(placement, selection, 0, 1) == [7.25, 8.25, 20.5, 22.0, 23.5]
+    assert selection.n_candidates[0, 1] == 0
+    assert selection.n_outside[0, 1] == 5
+    np.testing.assert_allclose(selection.outside_mm[0, 1], 3.5, atol=1e-9)  # 23.5 mm, past the edge at 20
+    # 7.25 mm is also among the five nearest the centre of its own bin (5 mm): two bins store it.
+    assert 7.25 in chosen_arcs(placement, selection, 0, 0)
+    assert selection.n_outside[0, 0] == 0
+
+
+def test_frames_beyond_reach_leave_a_bin_short_unless_repeats_are_allowed() -> None:
+    layout = straight_layout()
+    # Bin (0, 1) holds 14 and 16 mm; its neighbours' frames lie over half a segment past its edges.
+    rows_arcs = [(0, 0.5 + k) for k in range(5)] + [(0, 14.0), (0, 16.0)] + [(0, 25.5 + k) for k in range(5)]
+    placement = frames_at(layout, rows_arcs)
+    distinct = np.ones(len(placement.row), bool)
+    message = (
+        r"^Subject 'S01': 1 bins have fewer than 5 distinct frames within 0\.5 segment of their edges "
+        r"\(row,col: count\) \(0,1\): 2\. Sweep slower or pass --allow-repeat to repeat frames\.$"
+    )
+    with pytest.raises(GridError, match=message):
+        select_bin_frames(layout, placement, distinct, GridConfig(cols=3), "S01")
+    selection = select_bin_frames(layout, placement, distinct, GridConfig(3, allow_repeat=True), "S01")
+    assert chosen_arcs(placement, selection, 0, 1) == [14.0, 16.0, 14.0, 16.0, 14.0]
+    assert selection.repeated.tolist() == [[False, True, False]]
+    assert selection.n_outside.tolist() == [[0, 0, 0]]
+
+
+def test_strict_bins_with_allow_repeat_cycles_the_frames_of_a_short_bin_and_flags_it() -> None:
     layout = straight_layout()
     rows_arcs = [(0, 0.5 + k) for k in range(9)] + [(0, 18.0), (0, 12.0), (0, 15.0)] + FULL_BINS[6:]
     placement = frames_at(layout, rows_arcs)
     distinct = np.ones(len(placement.row), bool)
-    selection = select_bin_frames(layout, placement, distinct, GridConfig(3, allow_repeat=True), "S01")
+    config = GridConfig(3, allow_repeat=True, strict_bins=True)
+    selection = select_bin_frames(layout, placement, distinct, config, "S01")
     assert chosen_arcs(placement, selection, 0, 1) == [12.0, 15.0, 18.0, 12.0, 15.0]
     assert selection.repeated.tolist() == [[False, True, False]]
     assert selection.n_candidates.tolist() == [[9, 3, 6]]
+    assert selection.n_outside.tolist() == [[0, 0, 0]]
     np.testing.assert_allclose(selection.distance_mm[0, 1], [3.0, 0.0, 3.0, 3.0, 0.0], atol=1e-9)
 
 
-def test_an_empty_bin_is_an_error_even_when_repeats_are_allowed() -> None:
+@pytest.mark.parametrize("strict", [True, False])
+def test_an_empty_bin_beyond_reach_is_an_error_even_when_repeats_are_allowed(strict: bool) -> None:
     layout = straight_layout()
-    placement = frames_at(layout, [(0, 0.5 + k) for k in range(9)] + FULL_BINS[6:])
+    rows_arcs = [(0, 0.5 + k) for k in range(5)] + [(0, 25.5 + k) for k in range(5)]
+    placement = frames_at(layout, rows_arcs)
     distinct = np.ones(len(placement.row), bool)
-    with pytest.raises(GridError, match=r"'S01': 1 bins have fewer than 5 distinct frames .* \(0,1\): 0\."):
-        select_bin_frames(layout, placement, distinct, GridConfig(3, allow_repeat=True), "S01")
+    config = GridConfig(3, allow_repeat=True, strict_bins=strict)
+    with pytest.raises(
+        GridError, match=r"'S01': 1 bins have no distinct frame.* \(0,1\): 0\. Sweep slower"
+    ) as error:
+        select_bin_frames(layout, placement, distinct, config, "S01")
+    assert "--allow-repeat" not in str(error.value)  # it is on already
+    assert ("--strict-bins" in str(error.value)) == strict
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arcs=st.lists(st.floats(0.0, 30.0), min_size=1, max_size=40),
+    strict=st.booleans(),
+)
+def test_chosen_frames_lie_within_reach_and_the_flags_count_them(arcs: list[float], strict: bool) -> None:
+    layout = straight_layout()
+    placement = frames_at(layout, [(0, a) for a in arcs])
+    distinct = np.ones(len(placement.row), bool)
+    config = GridConfig(3, allow_repeat=True, strict_bins=strict)
+    try:
+        selection = select_bin_frames(layout, placement, distinct, config, "S01")
+    except GridError:
+        return  # a bin with no frame within reach
+    for c in range(3):
+        chosen = selection.frame[0, c]
+        arc, col = placement.arc_mm[chosen], placement.col[chosen]
+        outside = col != c
+        past = np.maximum(np.maximum(c * SEGMENT_MM - arc, arc - (c + 1) * SEGMENT_MM), 0.0)
+        assert np.all(past <= REACH_SEGMENTS * SEGMENT_MM + 1e-9)
+        assert selection.n_outside[0, c] == np.count_nonzero(outside)
+        np.testing.assert_allclose(selection.outside_mm[0, c], past[outside].max(initial=0.0), atol=1e-9)
+        assert selection.repeated[0, c] == (len(set(chosen.tolist())) < 5)
+        if strict or selection.n_candidates[0, c] >= 5:
+            assert not outside.any()
 
 
 def test_defaults_are_the_authors_grid() -> None:
     config = GridConfig()
-    assert (config.cols, config.frames_per_bin, config.sampling, config.allow_repeat) == (
+    assert (config.cols, config.frames_per_bin, config.sampling, config.allow_repeat, config.strict_bins) == (
         15,
         5,
         Sampling.NEAREST,
         False,
+        False,
     )
     assert [s.value for s in Sampling] == ["nearest", "spread"]
+
+
+@pytest.mark.parametrize("strict", [True, False])
+def test_the_ingest_option_reaches_the_grid(strict: bool) -> None:
+    settings_ = resolve(IngestConfig(strict_bins=strict), SessionSettings())
+    assert settings_.grid_config().strict_bins is strict
+    assert IngestConfig(strict_bins=strict).parameters()["strict_bins"] is strict

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sacrum_data.ingest import pipeline
 from sacrum_data.ingest.pipeline import SubjectOutcome, ingest_subject
 from sacrum_data.ingest.settings import IngestConfig
 from sacrum_data.synth.cohort import synthesize_cohort
@@ -19,7 +21,17 @@ from sacrum_data.synth.subject import SynthOptions
 
 ROWS, COLS, K = 11, 15, 5
 SMALL_HW = (34, 32)
-BIN_COLUMNS = ["row", "col", "center_x_mm", "center_y_mm", "center_z_mm", "n_candidates", "repeated"]
+BIN_COLUMNS = [
+    "row",
+    "col",
+    "center_x_mm",
+    "center_y_mm",
+    "center_z_mm",
+    "n_candidates",
+    "repeated",
+    "frames_outside",
+    "outside_mm",
+]
 FRAME_COLUMNS = [
     "row",
     "col",
@@ -133,6 +145,26 @@ def test_the_report_says_what_was_done(recorded: SubjectOutcome, subject: Subjec
     assert summary["n_video_frames"] == report.n_video_frames
     assert recorded.grid.parameters["frame_size_hw"] == (272, 258)
     assert sorted(s.path.rsplit(".", 1)[-1] for s in recorded.grid.sources) == ["csv", "mcap", "mp4", "yaml"]
+
+
+def test_chosen_frames_whose_images_were_not_kept_are_decoded_again(
+    recorded: SubjectOutcome,
+    subject: Subject,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # The decode keeps the images of frames on sweeps by the times known before it: here times far past
+    # the poses, so that it keeps none. A wrong guess costs a second pass, never a frame.
+    def far_off(*args: object) -> np.ndarray:
+        times: np.ndarray = np.asarray(args[2]) + 10**12
+        return times
+
+    monkeypatch.setattr(pipeline, "recorded_frame_times", far_off)
+    with caplog.at_level(logging.INFO, logger=pipeline.__name__):
+        again = ingest_subject(subject.folder, IngestConfig())
+    assert f"{ROWS * COLS * K} chosen frames were not kept" in caplog.text
+    np.testing.assert_array_equal(again.grid.frames, recorded.grid.frames)
+    np.testing.assert_array_equal(again.grid.frame_rows, recorded.grid.frame_rows)
 
 
 def test_every_stored_frame_lies_in_its_true_bin(recorded: SubjectOutcome, subject: Subject) -> None:

@@ -36,6 +36,15 @@ def test_import_labels(imported: Path) -> None:
             assert bins.label_source.isna().all()
 
 
+def test_import_takes_no_frame_from_past_a_bin_edge(imported: Path) -> None:
+    """The published files do not say where bin edges lay: format 2's flag columns hold 0 and 0.0."""
+    dataset = open_dataset(imported)
+    assert dataset.format_version == 2
+    assert (dataset.bins.frames_outside == 0).all()
+    assert (dataset.bins.outside_mm == 0.0).all()
+    assert "frames-past-edge" not in {f for flags in dataset.subjects["flags"] for f in flags}
+
+
 def test_import_frames_bit_exact(imported: Path) -> None:
     numbers = bin_numbers()
     dataset = open_dataset(imported)
