@@ -20,30 +20,8 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from sacrum_data.synth.anatomy import build_anatomy
-from sacrum_data.synth.imaging import draw_imaging
-from sacrum_data.synth.presets import Preset, PresetName, get_preset
-from sacrum_data.synth.render import Renderer
-from sacrum_data.synth.subject_params import draw_subject
-from sacrum_data.synth.trajectory import SweepPlan, draw_sweep_plan
-
-
-def subject_renderer(preset: Preset, seed: int, index: int) -> tuple[Renderer, SweepPlan]:
-    """Subject `index` of a cohort drawn as `sacrum-data synth` draws it: its renderer and sweep plan."""
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
-    params = draw_subject(
-        streams[0],
-        variability=preset.variability,
-        lstv_probability=preset.lstv_probability,
-        signatures=preset.signatures,
-    )
-    renderer = Renderer(
-        build_anatomy(params),
-        draw_imaging(streams[1], variability=preset.variability),
-        seed=index,
-        shape_px=preset.image_shape_px,
-    )
-    return renderer, draw_sweep_plan(streams[2], preset)
+from sacrum_data.synth.presets import PresetName, get_preset
+from sacrum_data.synth.scene import subject_renderer
 
 
 def render_subject(

@@ -28,9 +28,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
-from difficulty import subject_renderer  # bench/, beside this script
 
 from sacrum_data.synth.presets import Preset, get_preset
+from sacrum_data.synth.scene import subject_renderer
 from sacrum_data.synth.subject_params import SignatureRanges
 from sacrum_train.config import SupervisedConfig
 from sacrum_train.data import make_grid_data

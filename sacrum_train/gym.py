@@ -8,6 +8,8 @@ For tools that speak Gymnasium (env checkers, Stable-Baselines3, vector wrappers
     obs, reward, terminated, truncated, info = env.step(Action.RIGHT)
 
 or `gymnasium.make("SacrumNav-v0", data=data, config=...)` once this module is imported.
+`SacrumProbe-v0` (`probe_env.SacrumProbeEnv`: the same actions on a simulated probe off the grid) is
+registered here too.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from sacrum_train.env import EnvConfig, Event, GridEnv
 from sacrum_train.errors import TrainConfigError
 
 ENV_ID = "SacrumNav-v0"
+PROBE_ENV_ID = "SacrumProbe-v0"
+"""The off-grid environment of `probe_env` (the simulated probe over synthetic subjects)."""
 
 _OPTIONS = ("subject", "start_bin")
 
@@ -190,9 +194,11 @@ class SacrumNavEnv(gymnasium.Env[ObsDict, np.int64]):
 
 
 def register() -> None:
-    """Register `SacrumNav-v0` with Gymnasium (again after a re-import: a no-op)."""
+    """Register `SacrumNav-v0` and `SacrumProbe-v0` with Gymnasium (again after a re-import: a no-op)."""
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(ENV_ID, entry_point=f"{__name__}:SacrumNavEnv")
+    if PROBE_ENV_ID not in gymnasium.registry:
+        gymnasium.register(PROBE_ENV_ID, entry_point="sacrum_train.probe_env:SacrumProbeEnv")
 
 
 register()

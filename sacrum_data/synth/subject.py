@@ -13,25 +13,16 @@ from scipy.spatial.transform import Rotation
 
 from sacrum_data.dataset.staging import move_into_place, staging_folder
 from sacrum_data.records import Float64Array, ItemProgress
-from sacrum_data.synth.anatomy import Anatomy, build_anatomy
 from sacrum_data.synth.bag_writer import PoseContainer, StaticTransform, write_pose_recording
 from sacrum_data.synth.frame_truth import FrameTruth
-from sacrum_data.synth.grabber import GrabbedFrames, GrabberClock, draw_grabber_clock, simulate_grabber
-from sacrum_data.synth.imaging import ImagingParams, draw_imaging
+from sacrum_data.synth.grabber import GrabbedFrames
 from sacrum_data.synth.plus_writer import FrameTransform, PlusSequenceWriter
 from sacrum_data.synth.presets import Preset
 from sacrum_data.synth.render import Renderer
-from sacrum_data.synth.robot import (
-    RobotSetup,
-    add_pose_noise,
-    draw_pose_stamps,
-    draw_robot_setup,
-    patient_xy_mm,
-    probe_poses_in_base,
-)
+from sacrum_data.synth.robot import add_pose_noise, draw_pose_stamps, patient_xy_mm, probe_poses_in_base
+from sacrum_data.synth.scene import SubjectSession, draw_session, session_renderer
 from sacrum_data.synth.screen import ScreenComposer, ScreenSettings
-from sacrum_data.synth.subject_params import draw_subject
-from sacrum_data.synth.trajectory import Trajectory, TrajectorySamples, build_trajectory, draw_sweep_plan
+from sacrum_data.synth.trajectory import TrajectorySamples
 from sacrum_data.synth.truth import SubjectTruth, write_truth
 from sacrum_data.synth.video_writer import GrabberVideoWriter, VideoCodec, video_suffix
 
@@ -40,8 +31,6 @@ PLUS_TRANSFORM = "ProbeToTracker"
 BASE_FRAME = "iiwa_link_0"
 FLANGE_FRAME = "iiwa_link_ee"
 PROBE_FRAME = "us_probe"
-N_SWEEPS = 11
-EPOCH_2025 = int(dt.datetime(2025, 1, 6, tzinfo=dt.UTC).timestamp())
 
 
 @dataclass(frozen=True)
@@ -65,22 +54,6 @@ class SubjectSummary:
     n_goal_bins: int
 
 
-@dataclass(frozen=True)
-class _Session:
-    """Everything drawn for one subject before anything is rendered."""
-
-    anatomy: Anatomy
-    imaging: ImagingParams
-    trajectory: Trajectory
-    setup: RobotSetup
-    clock: GrabberClock
-    frames: GrabbedFrames
-    epoch_ns: int
-    has_timestamps: bool
-    render_seed: int
-    gain_per_sweep_db: Float64Array
-
-
 def synthesize_subject(
     out_dir: Path,
     subject_id: str,
@@ -93,7 +66,7 @@ def synthesize_subject(
 
     The same (seed, index, options) gives identical truth and identical pose messages.
     """
-    session = _draw_session(seed, index, options.preset)
+    session = draw_session(seed, index, options.preset)
     final, truth_final = out_dir / subject_id, out_dir / "_truth" / subject_id
     with staging_folder(final) as stage, staging_folder(truth_final) as truth_stage:
         summary = _write_staged(stage, truth_stage, subject_id, seed, index, session, options, progress)
@@ -108,7 +81,7 @@ def _write_staged(
     subject_id: str,
     seed: int,
     index: int,
-    session: _Session,
+    session: SubjectSession,
     options: SynthOptions,
     progress: ItemProgress | None,
 ) -> SubjectSummary:
@@ -139,7 +112,7 @@ def _write_staged(
         epoch_ns=session.epoch_ns,
         has_timestamps=session.has_timestamps,
     )
-    n_goals = write_truth(truth_stage, truth, _renderer(session, options.preset))
+    n_goals = write_truth(truth_stage, truth, session_renderer(session, options.preset))
     return SubjectSummary(
         subject_id,
         len(session.frames.capture_s),
@@ -150,43 +123,7 @@ def _write_staged(
     )
 
 
-def _draw_session(seed: int, index: int, preset: Preset) -> _Session:
-    """Draw the subject, the scanner settings, the robot's scan and the grabber's clock."""
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
-    params = draw_subject(
-        streams[0],
-        variability=preset.variability,
-        lstv_probability=preset.lstv_probability,
-        signatures=preset.signatures,
-    )
-    imaging = draw_imaging(streams[1], variability=preset.variability)
-    trajectory = build_trajectory(draw_sweep_plan(streams[2], preset, n_sweeps=N_SWEEPS), preset)
-    setup = draw_robot_setup(streams[3], preset, N_SWEEPS)
-    clock = draw_grabber_clock(streams[4], preset, trajectory.duration_s)
-    frames = simulate_grabber(streams[4], clock, preset)
-    extra = streams[5]
-    epoch_s = EPOCH_2025 + int(extra.integers(0, 300)) * 86400 + int(extra.integers(8 * 3600, 17 * 3600))
-    return _Session(
-        anatomy=build_anatomy(params),
-        imaging=imaging,
-        trajectory=trajectory,
-        setup=setup,
-        clock=clock,
-        frames=frames,
-        epoch_ns=epoch_s * 10**9 + int(extra.integers(0, 10**9)),
-        has_timestamps=bool(extra.random() < preset.timestamps_probability),
-        render_seed=int(extra.integers(0, 2**31)),
-        gain_per_sweep_db=extra.normal(0.0, 1.0 * preset.variability, N_SWEEPS),
-    )
-
-
-def _renderer(session: _Session, preset: Preset) -> Renderer:
-    return Renderer(
-        session.anatomy, session.imaging, seed=session.render_seed, shape_px=preset.image_shape_px
-    )
-
-
-def _write_poses(stage: Path, stamp: dt.datetime, session: _Session, options: SynthOptions) -> int:
+def _write_poses(stage: Path, stamp: dt.datetime, session: SubjectSession, options: SynthOptions) -> int:
     """The robot's pose recording: PoseStamped in metres in the base frame, plus /tf_static."""
     rng = np.random.default_rng(np.random.SeedSequence([session.render_seed, 1]))
     t_s, repeats = draw_pose_stamps(rng, options.preset, session.trajectory.duration_s)
@@ -221,7 +158,7 @@ def _write_poses(stage: Path, stamp: dt.datetime, session: _Session, options: Sy
 
 
 def _write_video(
-    path: Path, subject_id: str, session: _Session, options: SynthOptions, progress: ItemProgress | None
+    path: Path, subject_id: str, session: SubjectSession, options: SynthOptions, progress: ItemProgress | None
 ) -> list[FrameTruth]:
     """Render every grabbed frame (once per scanner image) onto the screen and encode it."""
     frames = session.frames
@@ -237,12 +174,14 @@ def _write_video(
     return truths
 
 
-def _rendered_frames(session: _Session, preset: Preset) -> Iterator[tuple[npt.NDArray[np.uint8], FrameTruth]]:
+def _rendered_frames(
+    session: SubjectSession, preset: Preset
+) -> Iterator[tuple[npt.NDArray[np.uint8], FrameTruth]]:
     """Each grabbed frame's B-mode image and truth; a frame that repeats a scanner image repeats it."""
     frames = session.frames
     samples = session.trajectory.sample(frames.acquisition_s)
     px, py = patient_xy_mm(samples, session.setup)
-    renderer = _renderer(session, preset)
+    renderer = session_renderer(session, preset)
     image: npt.NDArray[np.uint8] | None = None
     for i in range(len(frames.capture_s)):
         if image is None or not frames.is_duplicate[i]:
@@ -250,7 +189,7 @@ def _rendered_frames(session: _Session, preset: Preset) -> Iterator[tuple[npt.ND
         yield image, truth
 
 
-def _plus_session(session: _Session) -> _Session:
+def _plus_session(session: SubjectSession) -> SubjectSession:
     """PLUS records the images and the tracker together: the grabbed frames between the robot log's start
     and end, each with its timestamp (the same host clock as the tracker's, here the robot's)."""
     frames = session.frames
@@ -260,7 +199,7 @@ def _plus_session(session: _Session) -> _Session:
 
 
 def _write_plus(
-    path: Path, session: _Session, options: SynthOptions, progress: ItemProgress | None
+    path: Path, session: SubjectSession, options: SynthOptions, progress: ItemProgress | None
 ) -> list[FrameTruth]:
     """The B-mode frames in a PLUS sequence: the probe's pose at each frame's timestamp (ProbeToTracker,
     the robot base as the tracker, mm), a static ReferenceToTracker and a StylusToTracker never seen."""
@@ -295,7 +234,7 @@ def _write_plus(
 
 def _render_frame(
     renderer: Renderer,
-    session: _Session,
+    session: SubjectSession,
     samples: TrajectorySamples,
     px: Float64Array,
     py: Float64Array,
@@ -313,7 +252,7 @@ def _render_frame(
     )
 
 
-def _screen_settings(subject_id: str, session: _Session) -> ScreenSettings:
+def _screen_settings(subject_id: str, session: SubjectSession) -> ScreenSettings:
     rng = np.random.default_rng(session.render_seed)
     return ScreenSettings(
         subject_label=f"ID {subject_id}",
@@ -326,7 +265,7 @@ def _screen_settings(subject_id: str, session: _Session) -> ScreenSettings:
     )
 
 
-def _write_timestamps(path: Path, session: _Session) -> None:
+def _write_timestamps(path: Path, session: SubjectSession) -> None:
     """The grabber's per-frame timestamps on the robot clock: `frame_index,timestamp_ns`."""
     stamps = session.epoch_ns + np.round(session.frames.timestamp_s * 1e9).astype(np.int64)
     with path.open("w", encoding="utf-8") as f:

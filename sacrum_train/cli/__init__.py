@@ -6,7 +6,7 @@ import typer
 
 from sacrum_data.cli.common import make_app
 from sacrum_train import __version__
-from sacrum_train.cli import commands, tables
+from sacrum_train.cli import commands, navigate, tables
 
 app = make_app(
     "sacrum-train",
@@ -29,6 +29,7 @@ def device() -> None:
 
 commands.register(app)
 tables.register(app)
+navigate.register(app)
 
 
 def main() -> None:

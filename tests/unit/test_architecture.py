@@ -33,6 +33,7 @@ TRAIN_MAY_IMPORT = {
     "sacrum_data.errors",
     "sacrum_data.cli.common",
     "sacrum_data.ingest.settings",
+    "sacrum_data.synth.scene",
 }
 
 
