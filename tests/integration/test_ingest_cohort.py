@@ -134,7 +134,14 @@ def _start_ingest(raw: Path, grids: Path) -> tuple[subprocess.Popen[bytes], list
     """`sacrum-data ingest -j 2` in its own session, once both workers run; with its processes."""
     command = [sys.executable, "-c", "from sacrum_data.cli import main; main()"]
     command += ["ingest", str(raw), "--out", str(grids), "-q", "-j", "2", "--frame-size", FRAME_SIZE]
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, start_new_session=True)
+    # A shell's background job ignores SIGINT, and a Python started so raises no KeyboardInterrupt:
+    # the child gets the default, as a terminal's command has.
+    process = subprocess.Popen(
+        command,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 120
     while sum(_is_worker(p) for p in _descendants(process.pid)) < 2:
         assert process.poll() is None, process.stderr.read() if process.stderr else ""
