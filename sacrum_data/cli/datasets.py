@@ -116,6 +116,12 @@ def info(
     typer.echo(f"{grids}: version {ds.version[:12]}, {len(ds.subject_ids)} subjects")
     typer.echo(f"  grid {rows} x {cols} bins x {k} frames, frames {height} x {width} uint8")
     _print_format_notes(ds)
+    totals = overview.labels
+    origins = [f"{totals.by_hand} by hand"] + [
+        f"{n} from model run {run}" for run, n in totals.by_model.items()
+    ]
+    origins += [f"{n} from {source}" for source, n in totals.other.items()]
+    typer.echo(f"  labels: {totals.total} bins: {', '.join(origins)}")
     _print_killed_writes(grids)
     for subject in overview.subjects:
         typer.echo(
@@ -124,7 +130,8 @@ def info(
         )
         for p in subject.provenance:
             when = f"{p.last_labelled_at:%Y-%m-%d %H:%M} UTC" if p.last_labelled_at else "?"
-            typer.echo(f"    labels: {p.n_bins} bins {p.source} by {p.annotator}, last {when}")
+            model = f" (model run {p.model.run_id}, threshold {p.model.threshold:g})" if p.model else ""
+            typer.echo(f"    labels: {p.n_bins} bins {p.source} by {p.annotator}{model}, last {when}")
     typer.echo("history:")
     for entry in overview.history:
         typer.echo(f"  {entry.when}  {entry.action}  {entry.version[:12]}  {entry.summary}")

@@ -45,6 +45,20 @@ def label(
     annotator: Annotated[
         str | None, typer.Option(help="Who labels (stored with every label); default: your user name.")
     ] = None,
+    suggest: Annotated[
+        Path | None,
+        typer.Option(
+            help="A predictions table of `sacrum-train predict` (or its run folder, holding "
+            "predictions/<dataset>.parquet): the page shows its P(sacrum) and suggested bins.",
+        ),
+    ] = None,
+    accept_above: Annotated[
+        float | None,
+        typer.Option(
+            help="With --suggest, no page: label every unlabelled subject from the predictions, bins with "
+            "P(sacrum) >= this sacrum (source: model).",
+        ),
+    ] = None,
     host: Annotated[str, typer.Option(help="The labelling page: the address to listen on.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="The labelling page: the port (0: a free one).")] = 0,
     no_browser: Annotated[
@@ -56,9 +70,12 @@ def label(
     from sacrum_data.labels import LabelMode, LabelRequest, export_labels, label_dataset, parse_bin_list
 
     given = {"--set": set_bins is not None, "--clear": clear, "--from": from_csv, "--export": export}
-    chosen = [name for name, value in {**given, "--from-truth": from_truth}.items() if value]
+    modes = {**given, "--from-truth": from_truth, "--accept-above": accept_above is not None}
+    chosen = [name for name, value in modes.items() if value]
+    with usage_errors():
+        _check_suggest(chosen, suggest)
     if not chosen and subject is None:
-        _serve_page(grids, host, port, annotator, open_browser=not no_browser)
+        _serve_page(grids, host, port, annotator, suggest, open_browser=not no_browser)
         return
     with usage_errors():
         _check_mode(chosen, subject)
@@ -67,20 +84,35 @@ def label(
             n_rows = export_labels(grids, export, subject)
             typer.echo(f"wrote {n_rows} labelled bins of {grids} to {export}")
             return
-        mode = {"--set": LabelMode.SET, "--clear": LabelMode.CLEAR, "--from": LabelMode.CSV}.get(
-            chosen[0], LabelMode.TRUTH
-        )
+        modes_of = {"--set": LabelMode.SET, "--clear": LabelMode.CLEAR, "--from": LabelMode.CSV}
+        mode = modes_of.get(chosen[0], LabelMode.MODEL if accept_above is not None else LabelMode.TRUTH)
         bins = parse_bin_list(set_bins) if set_bins is not None else ()
-        request = LabelRequest(mode, subject, bins, from_csv or from_truth, annotator)
+        path = from_csv or from_truth or suggest
+        request = LabelRequest(mode, subject, bins, path, annotator, accept_above=accept_above)
         result = label_dataset(grids, request)
     stamp = result.stamp
+    model = f", model run {stamp.model.run_id} at {stamp.model.threshold:g}" if stamp.model else ""
     typer.echo(
         f"labelled {', '.join(result.subjects)}: {result.n_sacrum} sacrum, {result.n_not_sacrum} not sacrum, "
-        f"{result.n_cleared} cleared ({stamp.source}, by {stamp.annotator})"
+        f"{result.n_cleared} cleared ({stamp.source}, by {stamp.annotator}{model})"
     )
     for note in result.notes:
         typer.echo(f"  {note}")
     typer.echo(f"dataset {grids}: version {result.version[:12]} (was {result.parent_version[:12]})")
+
+
+def _check_suggest(chosen: list[str], suggest: Path | None) -> None:
+    """--suggest serves the page with suggestions, or with --accept-above labels from them; --accept-above
+    needs it.
+
+    Raises:
+        ConfigError: --accept-above without --suggest, or --suggest with another mode (exit code 2).
+    """
+    if "--accept-above" in chosen and suggest is None:
+        raise ConfigError("--accept-above labels from the predictions given by --suggest: give both")
+    others = [name for name in chosen if name != "--accept-above"]
+    if suggest is not None and others:
+        raise ConfigError(f"--suggest goes with the labelling page or --accept-above, not {' '.join(others)}")
 
 
 def _check_mode(chosen: list[str], subject: str | None) -> None:
@@ -93,19 +125,29 @@ def _check_mode(chosen: list[str], subject: str | None) -> None:
     if len(chosen) != 1:
         given = [*chosen, *([f"--subject {subject}"] if subject is not None else [])]
         raise ConfigError(
-            f"give exactly one of --set, --clear, --from, --export, --from-truth, or none of them and no "
-            f"--subject for the labelling page (got {' '.join(given)})"
+            f"give exactly one of --set, --clear, --from, --export, --from-truth, --accept-above, or none "
+            f"of them and no --subject for the labelling page (got {' '.join(given)})"
         )
 
 
-def _serve_page(grids: Path, host: str, port: int, annotator: str | None, *, open_browser: bool) -> None:
+def _serve_page(
+    grids: Path, host: str, port: int, annotator: str | None, suggest: Path | None, *, open_browser: bool
+) -> None:
     import webbrowser
 
     from sacrum_data.labels.page import LabelServer, PageConfig
 
     with reporting_errors():
-        server = LabelServer(grids, PageConfig(host, port, annotator))
+        server = LabelServer(grids, PageConfig(host, port, annotator, suggest=suggest))
     typer.echo(f"labelling page for {grids}: {server.url}")
+    if server.suggestions is not None:
+        found = server.suggestions
+        typer.echo(
+            f"suggestions of model run {found.model.run_id} (threshold {found.model.threshold:g}) from "
+            f"{found.path} for {len(found.subjects)} subjects, the most uncertain first"
+        )
+        for note in found.notes:
+            typer.echo(f"  {note}")
     typer.echo("Ctrl-C stops the server (save first: unsaved edits live in the page only)")
     if open_browser:
         webbrowser.open(server.url)

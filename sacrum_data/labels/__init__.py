@@ -1,4 +1,4 @@
-"""Labels: sacrum bins (edits, CSV, truth, provenance), subject splits, contact sheets, the page.
+"""Labels: sacrum bins (edits, CSV, truth, model suggestions, provenance), splits, contact sheets, the page.
 
 The names other packages use are here; the labelling page is `sacrum_data.labels.page`. The
 semantics are in docs/labels.md.
@@ -16,15 +16,25 @@ from sacrum_data.labels.edits import (
     write_labels,
 )
 from sacrum_data.labels.overview import DatasetOverview, SubjectOverview, describe_dataset
-from sacrum_data.labels.provenance import LabelProvenance, summarize_labels
-from sacrum_data.labels.records import BinLabel, LabelSource, Stamp
+from sacrum_data.labels.provenance import LabelProvenance, LabelTotals, count_labels, summarize_labels
+from sacrum_data.labels.records import BinLabel, LabelSource, ModelRef, Stamp
 from sacrum_data.labels.sheet import SheetConfig, SheetInfo, render_sheet, write_sheet
 from sacrum_data.labels.splits import SplitRequest, SplitResult, parse_subject_choice, split_dataset
+from sacrum_data.labels.suggestions import (
+    PREDICTION_COLUMNS,
+    PREDICTIONS_DIR,
+    SubjectSuggestion,
+    Suggestions,
+    accepted_labels,
+    read_suggestions,
+)
 from sacrum_data.labels.truth import TRUTH_ANNOTATOR, read_truth_labels
 
 __all__ = [
     "CSV_COLUMNS",
     "EXPORT_COLUMNS",
+    "PREDICTIONS_DIR",
+    "PREDICTION_COLUMNS",
     "TRUTH_ANNOTATOR",
     "BinLabel",
     "DatasetOverview",
@@ -34,6 +44,8 @@ __all__ = [
     "LabelRequest",
     "LabelResult",
     "LabelSource",
+    "LabelTotals",
+    "ModelRef",
     "SheetConfig",
     "SheetError",
     "SheetInfo",
@@ -42,12 +54,17 @@ __all__ = [
     "SplitResult",
     "Stamp",
     "SubjectOverview",
+    "SubjectSuggestion",
+    "Suggestions",
+    "accepted_labels",
+    "count_labels",
     "describe_dataset",
     "export_labels",
     "label_dataset",
     "parse_bin_list",
     "parse_subject_choice",
     "read_labels_csv",
+    "read_suggestions",
     "read_truth_labels",
     "render_sheet",
     "split_dataset",

@@ -1,8 +1,9 @@
-"""Labelling runs without the page: a request (set, clear, CSV, truth) becomes one dataset version.
+"""Labelling runs without the page: a request (set, clear, CSV, truth, model) becomes one dataset version.
 
-Every label carries a `Stamp` (who, when, how). Each labelling run makes exactly one new dataset
-version through `update_tables`, based on the version it read, so a concurrent change is refused
-(`StaleVersionError`) instead of overwritten. The semantics are in docs/labels.md.
+Every label carries a `Stamp` (who, when, how; for model labels, which run at which threshold). Each
+labelling run makes exactly one new dataset version through `update_tables`, based on the version it
+read, so a concurrent change is refused (`StaleVersionError`) instead of overwritten. The semantics are
+in docs/labels.md.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from sacrum_data.dataset import Dataset, HistoryAction, open_dataset, update_tab
 from sacrum_data.errors import LabelError
 from sacrum_data.labels.bins import cleared_labels, join_problems, subject_labels
 from sacrum_data.labels.csv import read_labels_csv
-from sacrum_data.labels.records import BinLabel, LabelSource, Stamp, default_annotator
+from sacrum_data.labels.records import BinLabel, LabelSource, ModelRef, Stamp, default_annotator
+from sacrum_data.labels.suggestions import accepted_labels, read_suggestions
 from sacrum_data.labels.truth import TRUTH_ANNOTATOR, read_truth_labels
 
 
@@ -33,6 +35,7 @@ class LabelMode(StrEnum):
     CLEAR = "clear"
     CSV = "csv"
     TRUTH = "truth"
+    MODEL = "model"
 
 
 @dataclass(frozen=True)
@@ -45,9 +48,12 @@ class LabelRequest:
     sacrum_bins: tuple[tuple[int, int], ...] = ()
     """set: the subject's sacrum bins as (row, col); every other bin becomes not-sacrum."""
     path: Path | None = None
-    """csv: the labels CSV; truth: the truth folder (RAW/_truth, or RAW holding _truth/)."""
+    """csv: the labels CSV; truth: the truth folder (RAW/_truth, or RAW holding _truth/); model: the
+    predictions table of `sacrum-train predict`, or its run folder."""
     annotator: str | None = None
     """Who labels; default: the login name (truth: synth-truth)."""
+    accept_above: float | None = None
+    """model: bins with P(sacrum) >= this are sacrum, the others not (unlabelled subjects only)."""
 
 
 @dataclass(frozen=True)
@@ -63,8 +69,11 @@ class LabelResult:
     n_not_sacrum: int
     n_cleared: int
     stamp: Stamp
+    """The stamp of the labels (of the first label, where a run wrote several stamps)."""
     notes: tuple[str, ...] = ()
     """What was skipped, and why."""
+    n_by_model: int = 0
+    """Labels of source `model`."""
 
 
 def parse_bin_list(text: str) -> tuple[tuple[int, int], ...]:
@@ -89,29 +98,59 @@ def parse_bin_list(text: str) -> tuple[tuple[int, int], ...]:
     return tuple(bins)
 
 
-def label_edits(labels: Sequence[BinLabel], stamp: Stamp) -> pd.DataFrame:
-    """bins.parquet edits for `update_tables`: the label columns of the given bins (cleared bins: null)."""
+def _stamps(labels: Sequence[BinLabel], stamp: Stamp | Sequence[Stamp]) -> list[Stamp]:
+    """One stamp per label: the one given, or the given list (as long as the labels)."""
+    if isinstance(stamp, Stamp):
+        return [stamp] * len(labels)
+    if len(stamp) != len(labels):
+        raise LabelError(f"{len(stamp)} stamps for {len(labels)} labels: give one stamp per label.")
+    return list(stamp)
+
+
+def label_edits(labels: Sequence[BinLabel], stamp: Stamp | Sequence[Stamp]) -> pd.DataFrame:
+    """bins.parquet edits for `update_tables`: the label columns of the given bins (cleared bins: null);
+    `stamp` is every label's, or one per label."""
+    stamps = _stamps(labels, stamp)
     labelled = [label.is_sacrum is not None for label in labels]
-    when = pd.Timestamp(stamp.labelled_at).tz_convert("UTC")
+    when = [pd.Timestamp(s.labelled_at).tz_convert("UTC") for s in stamps]
     return pd.DataFrame(
         {
             "subject_id": [label.subject_id for label in labels],
             "row": [label.row for label in labels],
             "col": [label.col for label in labels],
             "is_sacrum": pd.array([label.is_sacrum for label in labels], dtype="boolean"),
-            "label_source": [str(stamp.source) if x else None for x in labelled],
-            "label_annotator": [stamp.annotator if x else None for x in labelled],
-            "labelled_at": pd.Series([when] * len(labels), dtype="datetime64[us, UTC]").where(
-                np.array(labelled, dtype=bool)
-            ),
+            "label_source": [str(s.source) if x else None for s, x in zip(stamps, labelled, strict=True)],
+            "label_annotator": [s.annotator if x else None for s, x in zip(stamps, labelled, strict=True)],
+            "labelled_at": pd.Series(when, dtype="datetime64[us, UTC]").where(np.array(labelled, dtype=bool)),
         }
     )
+
+
+def _recorded_stamps(stamps: Sequence[Stamp]) -> dict[str, Any]:
+    """The history parameters of a run's stamps: source, annotator, time and the model, if any; a run of
+    several sources also counts its labels per source."""
+    first = stamps[0]
+    recorded: dict[str, Any] = {
+        "source": str(first.source),
+        "annotator": first.annotator,
+        "labelled_at": first.labelled_at.isoformat(),
+    }
+    models = {s.model for s in stamps if s.model is not None}
+    if len(models) > 1 or len({s.labelled_at for s in stamps}) > 1:
+        raise LabelError("One labelling run has one time and at most one model.")
+    if models:
+        model: ModelRef = models.pop()
+        recorded["model"] = {"run_id": model.run_id, "threshold": model.threshold}
+    sources = pd.Series([str(s.source) for s in stamps]).value_counts()
+    if len(sources) > 1:
+        recorded["sources"] = {str(k): int(v) for k, v in sorted(sources.items())}
+    return recorded
 
 
 def write_labels(
     dataset: Dataset,
     labels: Sequence[BinLabel],
-    stamp: Stamp,
+    stamp: Stamp | Sequence[Stamp],
     *,
     parameters: Mapping[str, Any],
     notes: Sequence[str] = (),
@@ -119,18 +158,18 @@ def write_labels(
 ) -> LabelResult:
     """Store labels in one new version of the dataset, based on the version `dataset` was read at.
 
+    `stamp` is every label's, or one per label (e.g. a page save of accepted suggestions: `model` where
+    the bin kept the suggestion, `manual` where the annotator changed it); the stamps of one run share
+    their time and at most one model, recorded in the history entry (see `provenance`).
+
     Raises:
         StaleVersionError: the dataset changed since `dataset` was opened.
-        LabelError: no labels given.
+        LabelError: no labels given, or stamps that do not fit them.
     """
     if not labels:
         raise LabelError(f"No labels to write to '{dataset.root}'.")
-    recorded = {
-        **parameters,
-        "source": str(stamp.source),
-        "annotator": stamp.annotator,
-        "labelled_at": stamp.labelled_at.isoformat(),
-    }
+    stamps = _stamps(labels, stamp)
+    recorded = {**parameters, **_recorded_stamps(stamps)}
     if notes:
         recorded["notes"] = list(notes)
     info = update_tables(
@@ -142,6 +181,9 @@ def write_labels(
         tool_version=tool_version,
     )
     values = [label.is_sacrum for label in labels]
+    by_model = sum(
+        s.source is LabelSource.MODEL and v is not None for s, v in zip(stamps, values, strict=True)
+    )
     return LabelResult(
         root=dataset.root,
         version=info.version,
@@ -150,8 +192,9 @@ def write_labels(
         n_sacrum=values.count(True),
         n_not_sacrum=values.count(False),
         n_cleared=values.count(None),
-        stamp=stamp,
+        stamp=stamps[0],
         notes=tuple(notes),
+        n_by_model=by_model,
     )
 
 
@@ -189,6 +232,22 @@ def label_dataset(root: Path | str, request: LabelRequest, *, tool_version: str 
         labels = read_labels_csv(request.path, dataset)
         parameters["file"] = str(request.path)
         source = LabelSource.CSV
+    elif request.mode is LabelMode.MODEL:
+        if request.path is None or request.accept_above is None:
+            raise LabelError("Labelling from a model needs its predictions (--suggest) and --accept-above.")
+        suggestions = read_suggestions(request.path, dataset)
+        labels, notes = accepted_labels(dataset, suggestions, request.accept_above, request.subject_id)
+        notes = [*suggestions.notes, *notes]
+        model = ModelRef(suggestions.model.run_id, request.accept_above)
+        parameters |= {"suggestions": str(suggestions.path), "run_threshold": suggestions.model.threshold}
+        return write_labels(
+            dataset,
+            labels,
+            Stamp.now(LabelSource.MODEL, annotator, model),
+            parameters=parameters,
+            notes=notes,
+            tool_version=tool_version,
+        )
     else:
         if request.path is None:
             raise LabelError("Labelling from truth needs the truth folder (RAW/_truth).")

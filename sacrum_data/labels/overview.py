@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sacrum_data.dataset import Dataset, HistoryEntry, open_dataset
-from sacrum_data.labels.provenance import LabelProvenance, summarize_labels
+from sacrum_data.labels.provenance import LabelProvenance, LabelTotals, count_labels, summarize_labels
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,8 @@ class DatasetOverview:
     dataset: Dataset
     subjects: tuple[SubjectOverview, ...]
     history: tuple[HistoryEntry, ...]
+    labels: LabelTotals
+    """The labelled bins by origin: by hand, per model run, the rest per source."""
 
 
 def describe_dataset(root: Path | str) -> DatasetOverview:
@@ -41,7 +43,8 @@ def describe_dataset(root: Path | str) -> DatasetOverview:
     dataset = open_dataset(root)
     subjects = dataset.subjects.set_index("subject_id")
     bins = dataset.bins
-    provenance = summarize_labels(bins)
+    history = tuple(dataset.history)
+    provenance = summarize_labels(bins, history)
     flags = bins.assign(labelled=bins.is_sacrum.notna(), sacrum=bins.is_sacrum.fillna(False).astype(bool))
     grouped = flags.groupby("subject_id")[["labelled", "sacrum"]]
     totals = {str(sid): (int(row.labelled), int(row.sacrum)) for sid, row in grouped.sum().iterrows()}
@@ -60,4 +63,4 @@ def describe_dataset(root: Path | str) -> DatasetOverview:
                 provenance=tuple(provenance.get(sid, [])),
             )
         )
-    return DatasetOverview(dataset, tuple(overview), tuple(dataset.history))
+    return DatasetOverview(dataset, tuple(overview), history, count_labels(bins, history))

@@ -24,6 +24,20 @@ class LabelSource(StrEnum):
     """A synthetic cohort's hidden truth (`--from-truth`)."""
     LEGACY = "legacy"
     """An import of the published data set."""
+    MODEL = "model"
+    """A trained stop classifier's suggestion, accepted on the page or by `--accept-above`."""
+
+
+HAND_SOURCES = frozenset({LabelSource.MANUAL, LabelSource.CLI, LabelSource.CSV})
+"""The sources that are a person's own judgement of each bin (`info` counts them "by hand")."""
+
+
+@dataclass(frozen=True)
+class ModelRef:
+    """The model behind labels of source `model`: its run and the P(sacrum) threshold that made them."""
+
+    run_id: str
+    threshold: float
 
 
 @dataclass(frozen=True)
@@ -34,11 +48,13 @@ class Stamp:
     annotator: str
     labelled_at: dt.datetime
     """Timezone-aware UTC, microseconds (as stored)."""
+    model: ModelRef | None = None
+    """Source `model`: the run and threshold (kept in the version's history entry, see provenance)."""
 
     @classmethod
-    def now(cls, source: LabelSource, annotator: str) -> Stamp:
+    def now(cls, source: LabelSource, annotator: str, model: ModelRef | None = None) -> Stamp:
         """A stamp at the current time."""
-        return cls(source, annotator, dt.datetime.now(dt.UTC))
+        return cls(source, annotator, dt.datetime.now(dt.UTC), model)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ import typer
 
 from sacrum_data.cli.common import make_app
 from sacrum_train import __version__
-from sacrum_train.cli import commands, navigate, tables
+from sacrum_train.cli import commands, navigate, predict, tables
 
 app = make_app(
     "sacrum-train",
@@ -30,6 +30,7 @@ def device() -> None:
 commands.register(app)
 tables.register(app)
 navigate.register(app)
+predict.register(app)
 
 
 def main() -> None:

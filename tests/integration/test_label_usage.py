@@ -28,7 +28,30 @@ def test_not_exactly_one_mode_is_one_line_and_exit_2(tmp_path: Path, args: list[
     assert result.exit_code == 2, result.output
     assert result.stdout == ""
     assert result.stderr == (
-        "error: give exactly one of --set, --clear, --from, --export, --from-truth, or none of them and "
-        f"no --subject for the labelling page (got {got})\n"
+        "error: give exactly one of --set, --clear, --from, --export, --from-truth, --accept-above, or none "
+        f"of them and no --subject for the labelling page (got {got})\n"
     )
+    assert read_all_bytes(grids) == before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--accept-above", "0.5"],
+            "--accept-above labels from the predictions given by --suggest: give both",
+        ),
+        (["--suggest", "p.parquet", "--set", "1,1", "--subject", "S01"], "not --set"),
+        (["--suggest", "p.parquet", "--from-truth", "t"], "not --from-truth"),
+    ],
+)
+def test_suggest_goes_with_the_page_or_accept_above(tmp_path: Path, args: list[str], message: str) -> None:
+    grids = tmp_path / "grids"
+    write_tiny(grids)
+    before = read_all_bytes(grids)
+    result = CliRunner().invoke(app, ["label", str(grids), *args])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.startswith("error: ")
+    assert message in result.stderr
+    assert len(result.stderr.splitlines()) == 1
     assert read_all_bytes(grids) == before

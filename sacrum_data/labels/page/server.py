@@ -1,8 +1,9 @@
-"""The labelling page's HTTP server: static files, a JSON API and thumbnails, guarded by a token.
+"""The labelling page's HTTP server: static files, the JSON API (`api`) and frames, guarded by a token.
 
 Every request carries the token (`?token=` on GETs, the `X-Token` header on the POST). A save names
 the dataset version the page read; if the dataset moved on since (another tab, a re-ingest), the save
-is refused with HTTP 409 and nothing is written.
+is refused with HTTP 409 and nothing is written. With a predictions table (`PageConfig.suggest`) the
+page also shows the model's suggestions.
 """
 
 from __future__ import annotations
@@ -22,11 +23,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from sacrum_data.dataset import Dataset, StaleVersionError, open_dataset
+from sacrum_data.dataset import Dataset, open_dataset
 from sacrum_data.errors import PageError, SacrumDataError
-from sacrum_data.labels.bins import subject_labels
-from sacrum_data.labels.edits import write_labels
-from sacrum_data.labels.records import LabelSource, Stamp, default_annotator
+from sacrum_data.labels.page.api import ApiError, save_labels, subject_payload, subjects_payload
+from sacrum_data.labels.records import default_annotator
+from sacrum_data.labels.suggestions import Suggestions, read_suggestions
 
 logger = logging.getLogger(__name__)
 
@@ -39,8 +40,6 @@ _STATIC_TYPES = {
 _MAX_BODY_BYTES = 1 << 20
 MAX_JSON_DEPTH = 32
 """A save nests 3 levels ({"sacrum_bins": [[row, col]]}); deeper bodies are refused before use."""
-MAX_ANNOTATOR_CHARS = 64
-"""The longest annotator name a save may give (it is stored with every label and shown by `info`)."""
 
 
 @dataclass(frozen=True)
@@ -57,17 +56,8 @@ class PageConfig:
     """Thumbnail height, pixels (the width keeps the frame's aspect ratio)."""
     idle_timeout_s: float = 30.0
     """A connection that sends nothing for this long (no request, or a body that stops) is closed."""
-
-
-class _ApiError(Exception):
-    def __init__(self, status: HTTPStatus, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-
-
-def _label_state(bins: Any) -> str:
-    labelled = int(bins.is_sacrum.notna().sum())
-    return "unlabelled" if labelled == 0 else "labelled" if labelled == len(bins) else "partial"
+    suggest: Path | None = None
+    """A predictions table of `sacrum-train predict`, or its run folder: the model's suggestions."""
 
 
 class LabelServer(ThreadingHTTPServer):
@@ -76,7 +66,14 @@ class LabelServer(ThreadingHTTPServer):
     daemon_threads = True
 
     def __init__(self, root: Path | str, config: PageConfig = PageConfig()) -> None:
-        """Check that `root` is a dataset, then bind (not yet serving: call `serve_forever`)."""
+        """Check that `root` is a dataset (and the suggestions fit it), then bind (not yet serving: call
+        `serve_forever`).
+
+        Raises:
+            DatasetFormatError: no dataset at `root`.
+            LabelError: suggestions that cannot be read or do not fit the dataset.
+            PageError: the address cannot be bound.
+        """
         self.root = Path(root)
         self.config = config
         self.token = secrets.token_urlsafe(16)
@@ -85,7 +82,10 @@ class LabelServer(ThreadingHTTPServer):
         self._cache_lock = threading.Lock()
         self._cached: tuple[tuple[int, int], Dataset] | None = None
         self._frames: dict[tuple[str, str], npt.NDArray[np.uint8]] = {}
-        open_dataset(self.root)
+        dataset = open_dataset(self.root)
+        self.suggestions: Suggestions | None = (
+            None if config.suggest is None else read_suggestions(config.suggest, dataset)
+        )
         try:
             super().__init__((config.host, config.port), _Handler)
         except OSError as exc:
@@ -128,141 +128,32 @@ def start_server(root: Path | str, config: PageConfig = PageConfig()) -> tuple[L
     return server, thread
 
 
-def subjects_payload(dataset: Dataset) -> dict[str, Any]:
-    """GET /api/subjects: every subject with its label state and counts, and the dataset version."""
-    bins = dataset.bins
-    subjects = []
-    for sid in dataset.subject_ids:
-        mine = bins[bins.subject_id == sid]
-        subjects.append(
-            {
-                "id": sid,
-                "state": _label_state(mine),
-                "n_bins": len(mine),
-                "n_labelled": int(mine.is_sacrum.notna().sum()),
-                "n_sacrum": int(mine.is_sacrum.fillna(False).astype(bool).sum()),
-            }
-        )
-    return {"version": dataset.version, "subjects": subjects}
-
-
-def subject_payload(dataset: Dataset, subject_id: str) -> dict[str, Any]:
-    """GET /api/subject/<id>: the grid shape, the sacrum and labelled bins, and the dataset version."""
-    if subject_id not in dataset.subject_ids:
-        raise _ApiError(HTTPStatus.NOT_FOUND, f"No subject '{subject_id}' in '{dataset.root}'.")
-    bins = dataset.bins
-    mine = bins[bins.subject_id == subject_id]
-    labelled = mine[mine.is_sacrum.notna()]
-    sacrum = labelled[labelled.is_sacrum.astype(bool)]
-    rows, cols, k = dataset.grid_shape
-    return {
-        "id": subject_id,
-        "version": dataset.version,
-        "rows": rows,
-        "cols": cols,
-        "frames_per_bin": k,
-        "state": _label_state(mine),
-        "sacrum_bins": [[int(r), int(c)] for r, c in zip(sacrum.row, sacrum.col, strict=True)],
-        "n_labelled": len(labelled),
-    }
-
-
-def _parse_save(body: Any) -> tuple[str, str, list[tuple[int, int]], str | None]:
-    if not isinstance(body, dict):
-        raise _ApiError(HTTPStatus.BAD_REQUEST, "The body must be a JSON object.")
-    subject, base, bins, annotator = (
-        body.get(k) for k in ("subject", "base_version", "sacrum_bins", "annotator")
-    )
-    problems = []
-    if not isinstance(subject, str):
-        problems.append("'subject' must be a string")
-    if not isinstance(base, str):
-        problems.append("'base_version' must be a string")
-    if annotator is not None and not (isinstance(annotator, str) and annotator.strip()):
-        problems.append("'annotator' must be a non-empty string or null")
-    elif isinstance(annotator, str) and len(annotator.strip()) > MAX_ANNOTATOR_CHARS:
-        problems.append(f"'annotator' must be at most {MAX_ANNOTATOR_CHARS} characters")
-    elif isinstance(annotator, str) and not annotator.isprintable():
-        problems.append("'annotator' must hold no control characters")
-    pairs: list[tuple[int, int]] = []
-    if not isinstance(bins, list):
-        problems.append("'sacrum_bins' must be a list of [row, col]")
-    else:
-        for item in bins:
-            if isinstance(item, list) and len(item) == 2 and all(type(v) is int for v in item):
-                pairs.append((item[0], item[1]))
-            else:
-                problems.append(f"bin {item!r} is not [row, col]")
-    if problems or not isinstance(subject, str) or not isinstance(base, str):
-        raise _ApiError(HTTPStatus.BAD_REQUEST, "Cannot save: " + "; ".join(problems[:5]) + ".")
-    return subject, base, pairs, annotator.strip() if isinstance(annotator, str) else None
-
-
-def _stale_message(root: Path, current: str, base: str) -> str:
-    return (
-        f"Not saved: '{root}' changed since this page read it (now at version {current[:12]}, the page "
-        f"at {base[:12]}; another tab or a re-ingest wrote in between). Your edits are still on the page: "
-        "note them, reload the subject, and redo them."
-    )
-
-
-def save_labels(server: LabelServer, body: Any) -> dict[str, Any]:
-    """POST /api/labels: one subject's sacrum bins (every other bin: not sacrum) in one new version."""
-    subject_id, base, pairs, annotator = _parse_save(body)
-    with server.write_lock:
-        dataset = server.dataset()
-        if dataset.version != base:
-            raise _ApiError(HTTPStatus.CONFLICT, _stale_message(server.root, dataset.version, base))
-        if subject_id not in dataset.subject_ids:
-            raise _ApiError(HTTPStatus.NOT_FOUND, f"No subject '{subject_id}' in '{dataset.root}'.")
-        stamp = Stamp.now(LabelSource.MANUAL, annotator or server.annotator)
-        try:
-            labels = subject_labels(dataset, subject_id, pairs)
-            parameters = {
-                "mode": "page",
-                "subject": subject_id,
-                "bins": [list(b) for b in sorted(set(pairs))],
-            }
-            result = write_labels(dataset, labels, stamp, parameters=parameters)
-        except StaleVersionError as exc:
-            raise _ApiError(HTTPStatus.CONFLICT, f"Not saved: {exc}") from exc
-        except SacrumDataError as exc:
-            raise _ApiError(HTTPStatus.BAD_REQUEST, f"Not saved: {exc}") from exc
-    logger.info("saved %s: %d sacrum bins, version %s", subject_id, result.n_sacrum, result.version[:12])
-    return {
-        "version": result.version,
-        "parent_version": result.parent_version,
-        "subject": subject_id,
-        "n_sacrum": result.n_sacrum,
-        "annotator": stamp.annotator,
-    }
-
-
-def thumbnail_png(server: LabelServer, parts: list[str]) -> bytes:
-    """GET /api/frame/<id>/<row>/<col>/<slot>.png: one frame, resized to the thumbnail height."""
+def thumbnail_png(server: LabelServer, parts: list[str], full: bool = False) -> bytes:
+    """GET /api/frame/<id>/<row>/<col>/<slot>.png: one frame, resized to the thumbnail height (`?full=1`:
+    at its stored size, for the page's large view)."""
     import cv2
 
     if len(parts) != 4 or not parts[3].endswith(".png"):
-        raise _ApiError(HTTPStatus.NOT_FOUND, "Frames are at /api/frame/<subject>/<row>/<col>/<slot>.png.")
+        raise ApiError(HTTPStatus.NOT_FOUND, "Frames are at /api/frame/<subject>/<row>/<col>/<slot>.png.")
     dataset = server.dataset()
     subject_id = parts[0]
     if subject_id not in dataset.subject_ids:
-        raise _ApiError(HTTPStatus.NOT_FOUND, f"No subject '{subject_id}' in '{dataset.root}'.")
+        raise ApiError(HTTPStatus.NOT_FOUND, f"No subject '{subject_id}' in '{dataset.root}'.")
     try:
         row, col, slot = int(parts[1]), int(parts[2]), int(parts[3][: -len(".png")])
     except ValueError as exc:
-        raise _ApiError(HTTPStatus.NOT_FOUND, "row, col and slot must be integers.") from exc
+        raise ApiError(HTTPStatus.NOT_FOUND, "row, col and slot must be integers.") from exc
     shape = dataset.grid_shape
     if not (0 <= row < shape.rows and 0 <= col < shape.cols and 0 <= slot < shape.frames_per_bin):
-        raise _ApiError(HTTPStatus.NOT_FOUND, f"No frame {row},{col},{slot} in the {shape} grid.")
+        raise ApiError(HTTPStatus.NOT_FOUND, f"No frame {row},{col},{slot} in the {shape} grid.")
     frame = np.ascontiguousarray(server.frames(dataset, subject_id)[row, col, slot])
     height = server.config.thumb_height
-    if frame.shape[0] > height:
+    if not full and frame.shape[0] > height:
         width = max(1, round(frame.shape[1] * height / frame.shape[0]))
         frame = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
     ok, encoded = cv2.imencode(".png", frame)
     if not ok:
-        raise _ApiError(HTTPStatus.INTERNAL_SERVER_ERROR, "Cannot encode the frame as PNG.")
+        raise ApiError(HTTPStatus.INTERNAL_SERVER_ERROR, "Cannot encode the frame as PNG.")
     return bytes(encoded.tobytes())
 
 
@@ -284,11 +175,11 @@ def _parse_body(raw: bytes) -> Any:
     try:
         body = json.loads(raw)
     except RecursionError as exc:  # json's parser recurses: far deeper bodies stop it here
-        raise _ApiError(HTTPStatus.BAD_REQUEST, too_deep) from exc
+        raise ApiError(HTTPStatus.BAD_REQUEST, too_deep) from exc
     except ValueError as exc:
-        raise _ApiError(HTTPStatus.BAD_REQUEST, f"The body is not JSON: {exc}") from exc
+        raise ApiError(HTTPStatus.BAD_REQUEST, f"The body is not JSON: {exc}") from exc
     if _json_depth(body) > MAX_JSON_DEPTH:
-        raise _ApiError(HTTPStatus.BAD_REQUEST, too_deep)
+        raise ApiError(HTTPStatus.BAD_REQUEST, too_deep)
     return body
 
 
@@ -305,7 +196,7 @@ class _Handler(BaseHTTPRequestHandler):
         text = given[0].strip() if len(given) == 1 else ""
         if not (text.isascii() and text.isdigit() and 0 < int(text) <= _MAX_BODY_BYTES):
             shown = ", ".join(repr(v[:20]) for v in given) or "none"
-            raise _ApiError(
+            raise ApiError(
                 HTTPStatus.BAD_REQUEST,
                 f"The body must be JSON of 1 byte to 1 MiB with one Content-Length (got {shown}).",
             )
@@ -320,15 +211,19 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", cache)
         self.send_header("X-Content-Type-Options", "nosniff")
-        self.end_headers()
-        self.wfile.write(body)
+        try:
+            self.end_headers()
+            self.wfile.write(body)
+        except (BrokenPipeError, ConnectionResetError):  # the browser dropped a request it no longer needs
+            self.close_connection = True
+            logger.debug("%s left before the answer to %s", self.address_string(), self.path)
 
     def _send_json(self, status: HTTPStatus, payload: Any) -> None:
         self._send(status, json.dumps(payload).encode(), "application/json")
 
     def _check_token(self, given: str | None) -> None:
         if given is None or not secrets.compare_digest(given.encode(), self.server.token.encode()):
-            raise _ApiError(
+            raise ApiError(
                 HTTPStatus.FORBIDDEN,
                 "Wrong or missing token: open the address that sacrum-data label printed.",
             )
@@ -342,8 +237,8 @@ class _Handler(BaseHTTPRequestHandler):
             else:
                 query = urllib.parse.parse_qs(url.query)
                 self._check_token(query.get("token", [None])[0])
-                self._get(url.path)
-        except _ApiError as exc:
+                self._get(url.path, query.get("full", ["0"])[0] == "1")
+        except ApiError as exc:
             self.close_connection = method == "POST"  # the body may be unread
             self._send_json(exc.status, {"error": str(exc)})
         except SacrumDataError as exc:
@@ -356,7 +251,7 @@ class _Handler(BaseHTTPRequestHandler):
     def do_POST(self) -> None:
         self._handle("POST")
 
-    def _get(self, path: str) -> None:
+    def _get(self, path: str, full: bool) -> None:
         parts = [urllib.parse.unquote(p) for p in path.strip("/").split("/")]
         name = parts[0] or "index.html"
         if len(parts) == 1 and name in _STATIC_TYPES:
@@ -365,17 +260,18 @@ class _Handler(BaseHTTPRequestHandler):
                 data = data.replace("__TOKEN__", html.escape(self.server.token))
             self._send(HTTPStatus.OK, data.encode(), _STATIC_TYPES[name])
         elif parts[:2] == ["api", "subjects"] and len(parts) == 2:
-            self._send_json(HTTPStatus.OK, subjects_payload(self.server.dataset()))
+            self._send_json(HTTPStatus.OK, subjects_payload(self.server.dataset(), self.server.suggestions))
         elif parts[:2] == ["api", "subject"] and len(parts) == 3:
-            self._send_json(HTTPStatus.OK, subject_payload(self.server.dataset(), parts[2]))
+            payload = subject_payload(self.server.dataset(), parts[2], self.server.suggestions)
+            self._send_json(HTTPStatus.OK, payload)
         elif parts[:2] == ["api", "frame"]:
             cache = "private, max-age=86400"  # the page adds the dataset version to the address
-            self._send(HTTPStatus.OK, thumbnail_png(self.server, parts[2:]), "image/png", cache)
+            self._send(HTTPStatus.OK, thumbnail_png(self.server, parts[2:], full), "image/png", cache)
         else:
-            raise _ApiError(HTTPStatus.NOT_FOUND, f"Nothing at {path}.")
+            raise ApiError(HTTPStatus.NOT_FOUND, f"Nothing at {path}.")
 
     def _post(self, path: str) -> None:
         if path != "/api/labels":
-            raise _ApiError(HTTPStatus.NOT_FOUND, f"Nothing to post at {path}.")
+            raise ApiError(HTTPStatus.NOT_FOUND, f"Nothing to post at {path}.")
         body = _parse_body(self.rfile.read(self._body_length()))
         self._send_json(HTTPStatus.OK, save_labels(self.server, body))

@@ -14,7 +14,8 @@ import pytest
 
 from sacrum_data.dataset import open_dataset
 from sacrum_data.labels.page import LabelServer, PageConfig, start_server
-from sacrum_data.labels.page.server import MAX_ANNOTATOR_CHARS, MAX_JSON_DEPTH
+from sacrum_data.labels.page.api import MAX_ANNOTATOR_CHARS
+from sacrum_data.labels.page.server import MAX_JSON_DEPTH
 
 IDLE_S = 0.5
 
