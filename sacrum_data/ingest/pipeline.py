@@ -33,7 +33,7 @@ from sacrum_data.ingest.report import (
     SubjectOutcome,
     SubjectReport,
 )
-from sacrum_data.ingest.settings import IngestConfig, SubjectSettings, resolve
+from sacrum_data.ingest.settings import IngestConfig, Sampling, SubjectSettings, resolve
 from sacrum_data.ingest.subject_rows import ingested_grid
 from sacrum_data.ingest.sweeps import SweepLayout
 from sacrum_data.parallel import run_each, run_parallel
@@ -41,6 +41,10 @@ from sacrum_data.records import BoolArray, Int64Array, PoseTrack, Progress
 from sacrum_data.sources.frame_tables import read_frame_timestamps
 
 logger = logging.getLogger(__name__)
+
+KEEP_MARGIN = 2
+"""With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames:
+the bins choose among the distinct ones, known only after the decode (a miss is decoded again)."""
 
 __all__ = [
     "IngestConfig",
@@ -80,7 +84,7 @@ def ingest_subject(
         progress,
         measure_shift=estimated,
         pose_transform=settings.pose_transform,
-        keep=_keep_rule(track, layout, known, config, estimated),
+        keep=_keep_rule(track, layout, known, settings, estimated),
     )
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
@@ -135,15 +139,33 @@ def ingest_subject(
 
 
 def _keep_rule(
-    track: PoseTrack, layout: SweepLayout, known_ns: Int64Array | None, config: IngestConfig, estimated: bool
+    track: PoseTrack,
+    layout: SweepLayout,
+    known_ns: Int64Array | None,
+    settings: SubjectSettings,
+    estimated: bool,
 ) -> KeepFrames | None:
     """Which frames' images the decode keeps (`keep_frames`): with frame times known before decoding,
-    those posed on a sweep; with a clock to estimate, those near where the image slides; else all."""
-    if known_ns is not None:
-        position, _, valid = interpolate_poses(track, known_ns, int(config.max_pose_gap_ms * 1e6))
-        candidates: BoolArray = place_frames(layout, known_ns, position, valid, config.cols).row >= 0
-        return KeepFrames(candidates=candidates)
-    return KeepFrames(near_slide=True) if estimated else None
+    those the bins would take if no frame repeated, twice over (`KEEP_MARGIN`: the nearest frames, so
+    that the bins' own choice among the distinct ones still finds them kept); with a clock to estimate,
+    those near where the image slides; else all."""
+    if known_ns is None:
+        return KeepFrames(near_slide=True) if estimated else None
+    config = settings.config
+    position, _, valid = interpolate_poses(track, known_ns, int(config.max_pose_gap_ms * 1e6))
+    placement = place_frames(layout, known_ns, position, valid, config.cols)
+    on_sweeps: BoolArray = placement.row >= 0
+    grid = settings.grid_config()
+    if grid.sampling is not Sampling.NEAREST:
+        return KeepFrames(candidates=on_sweeps)
+    wide = replace(grid, frames_per_bin=KEEP_MARGIN * grid.frames_per_bin, allow_repeat=True)
+    try:
+        chosen = select_bin_frames(layout, placement, valid, wide, "").frame
+    except GridError:  # an empty bin: the error comes from the real selection, after the decode
+        return KeepFrames(candidates=on_sweeps)
+    candidates = np.zeros(len(known_ns), dtype=bool)
+    candidates[np.unique(chosen)] = True
+    return KeepFrames(candidates=candidates)
 
 
 def _with_chosen_images(

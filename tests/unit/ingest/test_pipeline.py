@@ -6,12 +6,14 @@ import logging
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from sacrum_data.ingest import pipeline
+from sacrum_data.ingest.decode import DecodedFrames, decode_frames
 from sacrum_data.ingest.pipeline import SubjectOutcome, ingest_subject
 from sacrum_data.ingest.settings import IngestConfig
 from sacrum_data.synth.cohort import synthesize_cohort
@@ -165,6 +167,25 @@ def test_chosen_frames_whose_images_were_not_kept_are_decoded_again(
     assert f"{ROWS * COLS * K} chosen frames were not kept" in caplog.text
     np.testing.assert_array_equal(again.grid.frames, recorded.grid.frames)
     np.testing.assert_array_equal(again.grid.frame_rows, recorded.grid.frame_rows)
+
+
+def test_with_known_times_the_decode_keeps_each_bins_nearest_frames_twice_over(
+    recorded: SubjectOutcome, subject: Subject, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    kept: list[int] = []
+
+    def counting(*args: Any, **kwargs: Any) -> DecodedFrames:
+        decoded = decode_frames(*args, **kwargs)
+        kept.append(int(decoded.images.holds(np.arange(len(decoded.images))).sum()))
+        return decoded
+
+    monkeypatch.setattr(pipeline, "decode_frames", counting)
+    again = ingest_subject(subject.folder, IngestConfig())
+    np.testing.assert_array_equal(again.grid.frames, recorded.grid.frames)
+    (n_kept,) = kept  # one pass: every chosen frame was kept
+    chosen = again.grid.frame_rows.source_frame_index.nunique()
+    # Every frame on a sweep: 2,033 of this subject's 3,305 posed frames; each bin's 10 nearest: 1,650.
+    assert chosen <= n_kept <= pipeline.KEEP_MARGIN * ROWS * COLS * K
 
 
 def test_every_stored_frame_lies_in_its_true_bin(recorded: SubjectOutcome, subject: Subject) -> None:
