@@ -182,8 +182,9 @@ def navigate_run(request: NavigateRequest, progress: Progress | None = None) -> 
     cohort, note = cohort_subjects(run, request.preset, request.synth_seed)
     indices = _chosen(request, run, cohort, note)
     subjects = []
-    for i in indices:
-        say(f"subject {i + 1}/{len(indices)}: drawing S{i + 1:02d} and its sacrum map")
+    for n, i in enumerate(indices, start=1):
+        subject_id = cohort.get(i, f"S{i + 1:02d}")
+        say(f"subject {n}/{len(indices)}: drawing {subject_id} and its sacrum map")
         subject = ProbeSubject.draw(request.preset, request.synth_seed, i)
         subject.subject_id = cohort.get(i, subject.subject_id)
         subjects.append(subject)
