@@ -5,8 +5,9 @@ in eight of a recording. Only kept frames are resized whole and held (`decode.de
 most of what ingest costs beyond the decode and most of its memory. A guess here never changes a result:
 ingest checks that every frame it chose was kept, and decodes again for them otherwise.
 
-- With frame times known before decoding (a timestamps sidecar), the frames on sweeps are known too
-  (`candidates`).
+- With frame times known before decoding (a timestamps sidecar), the frames the bins would take are
+  known too, but for repeats: the caller gives each bin's nearest frames, twice as many as it takes
+  (`candidates`, `pipeline.KEEP_MARGIN`).
 - With a clock still to be estimated from image motion, a frame is kept while the image slides, or slid
   within `SLIDE_REACH_S` before it: on a sweep the image slides with the probe; pausing, in the air or
   moving between sweeps it stands or changes without sliding. A sweep's first frames, before the slide
