@@ -129,11 +129,7 @@ class SacrumNavEnv(gymnasium.Env[ObsDict, np.int64]):
         Raises:
             TrainConfigError: the action is not in the action space, or the episode has ended.
         """
-        if self._ended:
-            raise TrainConfigError("The episode has ended; call reset() before step().")
-        index = int(action)
-        if not 0 <= index < self.config.n_actions:
-            raise TrainConfigError(f"Action {index} is not in Discrete({self.config.n_actions}).")
+        index = step_index(action, self.config.n_actions, self._ended)
         result = self._env.step(torch.tensor([index], device=self.data.device))
         event = Event(int(result.event[0]))
         terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
@@ -165,17 +161,7 @@ class SacrumNavEnv(gymnasium.Env[ObsDict, np.int64]):
         unknown = sorted(set(options) - set(_OPTIONS))
         if unknown:
             problems.append(f"unknown options {unknown} (known: {list(_OPTIONS)})")
-        subject = options.get("subject")
-        if subject is not None:
-            if isinstance(subject, str) and subject in data.subject_ids:
-                subject = data.subject_ids.index(subject)
-            elif isinstance(subject, str) or not 0 <= int(subject) < len(data.subject_ids):
-                problems.append(
-                    f"subject {subject!r} is neither an id nor an index of {list(data.subject_ids)}"
-                )
-                subject = None
-            else:
-                subject = int(subject)
+        subject = subject_option(options.get("subject"), list(data.subject_ids), problems)
         start = options.get("start_bin")
         if start is not None:
             row, col = (
@@ -191,6 +177,33 @@ class SacrumNavEnv(gymnasium.Env[ObsDict, np.int64]):
         if problems:
             raise TrainConfigError("Cannot place the episode: " + "; ".join(problems) + ".")
         return subject, start
+
+
+def step_index(action: SupportsInt, n_actions: int, ended: bool) -> int:
+    """The action of a `step` as an index, once the episode may take one (both environments here).
+
+    Raises:
+        TrainConfigError: the action is not in Discrete(n_actions), or the episode has ended.
+    """
+    if ended:
+        raise TrainConfigError("The episode has ended; call reset() before step().")
+    index = int(action)
+    if not 0 <= index < n_actions:
+        raise TrainConfigError(f"Action {index} is not in Discrete({n_actions}).")
+    return index
+
+
+def subject_option(subject: Any, ids: list[str], problems: list[str]) -> int | None:
+    """A `reset` option `subject` (an id or an index into `ids`) as an index; None when not given or bad
+    (then `problems` says why)."""
+    if subject is None:
+        return None
+    if isinstance(subject, str) and subject in ids:
+        return ids.index(subject)
+    if isinstance(subject, str) or not 0 <= int(subject) < len(ids):
+        problems.append(f"subject {subject!r} is neither an id nor an index of {ids}")
+        return None
+    return int(subject)
 
 
 def register() -> None:

@@ -25,6 +25,7 @@ from gymnasium import spaces
 
 from sacrum_train.env import Action, EnvConfig, Event
 from sacrum_train.errors import TrainConfigError
+from sacrum_train.gym import step_index, subject_option
 from sacrum_train.probe import ProbeConfig, ProbeState, ProbeSubject, move_probe
 
 _OPTIONS = ("subject", "start")
@@ -143,11 +144,7 @@ class SacrumProbeEnv(gymnasium.Env[ObsDict, np.int64]):
         Raises:
             TrainConfigError: the action is not in the action space, or the episode has ended.
         """
-        if self._ended:
-            raise TrainConfigError("The episode has ended; call reset() before step().")
-        index = int(action)
-        if not 0 <= index < self.config.n_actions:
-            raise TrainConfigError(f"Action {index} is not in Discrete({self.config.n_actions}).")
+        index = step_index(action, self.config.n_actions, self._ended)
         subject, config = self._subject, self.config
         noise = self.np_random.standard_normal(3)
         if index == Action.STOP:
@@ -204,16 +201,7 @@ class SacrumProbeEnv(gymnasium.Env[ObsDict, np.int64]):
         problems = []
         if unknown := sorted(set(options) - set(_OPTIONS)):
             problems.append(f"unknown options {unknown} (known: {list(_OPTIONS)})")
-        ids = [s.subject_id for s in self.subjects]
-        subject = options.get("subject")
-        if subject is not None:
-            if isinstance(subject, str) and subject in ids:
-                subject = ids.index(subject)
-            elif isinstance(subject, str) or not 0 <= int(subject) < len(ids):
-                problems.append(f"subject {subject!r} is neither an id nor an index of {ids}")
-                subject = None
-            else:
-                subject = int(subject)
+        subject = subject_option(options.get("subject"), [s.subject_id for s in self.subjects], problems)
         start = options.get("start")
         if start is not None:
             g = self.subjects[subject or 0].geometry
