@@ -102,15 +102,8 @@ def _write_staged(
         seed=seed,
         index=index,
         preset=options.preset.name.value,
-        anatomy=session.anatomy,
-        imaging=session.imaging,
-        trajectory=session.trajectory,
-        setup=session.setup,
-        clock=session.clock,
-        frames=session.frames,
+        session=session,
         frame_truth=truths,
-        epoch_ns=session.epoch_ns,
-        has_timestamps=session.has_timestamps,
     )
     n_goals = write_truth(truth_stage, truth, session_renderer(session, options.preset))
     return SubjectSummary(

@@ -9,19 +9,19 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from sacrum_data.synth.anatomy import Anatomy
 from sacrum_data.synth.frame_truth import FrameTruth
-from sacrum_data.synth.grabber import GrabbedFrames, GrabberClock
-from sacrum_data.synth.imaging import ImagingParams
 from sacrum_data.synth.render import Renderer
-from sacrum_data.synth.robot import RobotSetup, patient_xy_mm, probe_poses_in_base
-from sacrum_data.synth.trajectory import PhaseKind, Trajectory
+from sacrum_data.synth.robot import patient_xy_mm, probe_poses_in_base
+from sacrum_data.synth.trajectory import PhaseKind
+
+if TYPE_CHECKING:
+    from sacrum_data.synth.scene import SubjectSession
 
 N_COLS = 15
 GOAL_FRACTION = 0.25
@@ -39,15 +39,9 @@ class SubjectTruth:
     seed: int
     index: int
     preset: str
-    anatomy: Anatomy
-    imaging: ImagingParams
-    trajectory: Trajectory
-    setup: RobotSetup
-    clock: GrabberClock
-    frames: GrabbedFrames
+    session: SubjectSession
+    """What was drawn before rendering (`scene.draw_session`)."""
     frame_truth: list[FrameTruth]
-    epoch_ns: int
-    has_timestamps: bool
 
 
 def write_truth(folder: Path, truth: SubjectTruth, renderer: Renderer) -> int:
@@ -73,10 +67,12 @@ class _SweepArc:
 def _sweep_arcs(truth: SubjectTruth) -> list[_SweepArc]:
     """Segments are equal in length along each sweep's own path (as ingest cuts them), not in y."""
     arcs = []
-    for phase in (p for p in truth.trajectory.phases if p.kind == PhaseKind.SWEEP):
+    for phase in (p for p in truth.session.trajectory.phases if p.kind == PhaseKind.SWEEP):
         t = np.linspace(phase.t_start_s, phase.t_start_s + phase.duration_s, 2001)
-        samples = truth.trajectory.sample(t)
-        position, _ = probe_poses_in_base(t, samples, truth.setup, truth.anatomy.skin_height_mm)
+        samples = truth.session.trajectory.sample(t)
+        position, _ = probe_poses_in_base(
+            t, samples, truth.session.setup, truth.session.anatomy.skin_height_mm
+        )
         order = np.argsort(samples.y_mm, kind="stable")
         y, path = samples.y_mm[order], position[order]
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
@@ -98,18 +94,18 @@ def sweep_columns(
 
 def _frame_table(truth: SubjectTruth) -> pd.DataFrame:
     """One row per video frame: times, true pose of the shown image, sweep, bin and what it shows."""
-    frames = truth.frames
-    samples = truth.trajectory.sample(frames.acquisition_s)
+    frames = truth.session.frames
+    samples = truth.session.trajectory.sample(frames.acquisition_s)
     position_mm, quat = probe_poses_in_base(
-        frames.acquisition_s, samples, truth.setup, truth.anatomy.skin_height_mm
+        frames.acquisition_s, samples, truth.session.setup, truth.session.anatomy.skin_height_mm
     )
-    px, py = patient_xy_mm(samples, truth.setup)
+    px, py = patient_xy_mm(samples, truth.session.setup)
     col = sweep_columns(_sweep_arcs(truth), samples.sweep, samples.y_mm)
     fractions = np.array([t[:5] for t in truth.frame_truth], dtype=np.float64).reshape(-1, 5)
     table = {
         "frame_index": np.arange(len(frames.capture_s)),
-        "capture_ns": truth.epoch_ns + np.round(frames.capture_s * 1e9).astype(np.int64),
-        "acquisition_ns": truth.epoch_ns + np.round(frames.acquisition_s * 1e9).astype(np.int64),
+        "capture_ns": truth.session.epoch_ns + np.round(frames.capture_s * 1e9).astype(np.int64),
+        "acquisition_ns": truth.session.epoch_ns + np.round(frames.acquisition_s * 1e9).astype(np.int64),
         "scan_index": frames.scan_index,
         "is_duplicate": frames.is_duplicate,
         "dropped_before": frames.dropped_before,
@@ -125,7 +121,7 @@ def _frame_table(truth: SubjectTruth) -> pd.DataFrame:
         "sweep": samples.sweep,
         "col": col,
         "in_sweep_motion": samples.in_sweep_motion,
-        "phase": [truth.trajectory.phases[int(p)].kind.value for p in samples.phase],
+        "phase": [truth.session.trajectory.phases[int(p)].kind.value for p in samples.phase],
         "contact": samples.contact,
     }
     for j, name in enumerate(("f_sacrum", "f_lumbar", "f_ilium", "f_bone", "f_contact")):
@@ -136,8 +132,8 @@ def _frame_table(truth: SubjectTruth) -> pd.DataFrame:
 
 def _bin_truth(truth: SubjectTruth, renderer: Renderer) -> pd.DataFrame:
     """Per (row, col): the segment centre and the mean fractions over its central part; goal or not."""
-    plan = truth.trajectory.plan
-    shifts = np.asarray(truth.setup.patient_shift_mm)
+    plan = truth.session.trajectory.plan
+    shifts = np.asarray(truth.session.setup.patient_shift_mm)
     rows: list[dict[str, Any]] = []
     offsets = np.linspace(-0.5, 0.5, GOAL_SAMPLES) * GOAL_SPAN + 0.5
     for row, arc in enumerate(_sweep_arcs(truth)):
@@ -163,8 +159,8 @@ def _bin_truth(truth: SubjectTruth, renderer: Renderer) -> pd.DataFrame:
 
 
 def _subject_record(truth: SubjectTruth, goals: list[list[int]]) -> dict[str, Any]:
-    plan = truth.trajectory.plan
-    clock = truth.clock
+    plan = truth.session.trajectory.plan
+    clock = truth.session.clock
     return {
         "subject_id": truth.subject_id,
         "seed": truth.seed,
@@ -177,16 +173,16 @@ def _subject_record(truth: SubjectTruth, goals: list[list[int]]) -> dict[str, An
         },
         "goal_bins": goals,
         "clock": {
-            "robot_log_start_ns": truth.epoch_ns,
-            "video_start_ns": truth.epoch_ns + round(clock.video_start_s * 1e9),
+            "robot_log_start_ns": truth.session.epoch_ns,
+            "video_start_ns": truth.session.epoch_ns + round(clock.video_start_s * 1e9),
             "offset_s": clock.video_start_s,
             "drift_ppm": clock.drift_ppm,
             "latency_s": clock.latency_s,
             "fps": clock.fps,
             "scanner_rate_hz": clock.scanner_rate_hz,
-            "has_timestamps": truth.has_timestamps,
-            "n_dropped": int(truth.frames.dropped_before.sum()),
-            "n_duplicates": int(truth.frames.is_duplicate.sum()),
+            "has_timestamps": truth.session.has_timestamps,
+            "n_dropped": int(truth.session.frames.dropped_before.sum()),
+            "n_duplicates": int(truth.session.frames.is_duplicate.sum()),
         },
         "sweeps": {
             "x_mm": plan.x_mm.tolist(),
@@ -194,7 +190,7 @@ def _subject_record(truth: SubjectTruth, goals: list[list[int]]) -> dict[str, An
             "y_end_mm": plan.y_end_mm.tolist(),
             "speed_mm_s": plan.speed_mm_s.tolist(),
         },
-        "robot": asdict(truth.setup),
-        "anatomy": asdict(truth.anatomy.params),
-        "imaging": asdict(truth.imaging),
+        "robot": asdict(truth.session.setup),
+        "anatomy": asdict(truth.session.anatomy.params),
+        "imaging": asdict(truth.session.imaging),
     }
