@@ -141,8 +141,8 @@ def info(
 
 
 def _print_format_notes(dataset: Dataset) -> None:
-    """An older format version, and the bins that take frames from past their edges."""
-    from sacrum_data.cli.render import describe_outside_bins
+    """An older format version, and the bins that take frames from past their edges or repeat them."""
+    from sacrum_data.cli.render import describe_outside_bins, describe_repeated_bins
     from sacrum_data.dataset import FORMAT_VERSION
 
     if dataset.format_version != FORMAT_VERSION:
@@ -154,6 +154,10 @@ def _print_format_notes(dataset: Dataset) -> None:
     if len(flagged):
         subjects = ", ".join(sorted(set(flagged.subject_id)))
         typer.echo(f"  {describe_outside_bins(len(flagged), flagged.outside_mm.max())}, in {subjects}")
+    repeated = dataset.bins[dataset.bins.repeated]
+    if len(repeated):
+        subjects = ", ".join(sorted(set(repeated.subject_id)))
+        typer.echo(f"  {describe_repeated_bins(len(repeated))}, in {subjects}")
 
 
 def validate(

@@ -40,6 +40,8 @@ def print_ingest_summary(result: IngestResult) -> None:
             if r.outside_bins:
                 line = describe_outside_bins(r.outside_bins, r.max_outside_mm)
                 console.print(f"  {r.subject_id}: {line}", highlight=False)
+            if r.repeated_bins:
+                console.print(f"  {r.subject_id}: {describe_repeated_bins(r.repeated_bins)}", highlight=False)
     if result.skipped:
         console.print(f"unchanged, skipped: {', '.join(result.skipped)}", highlight=False)
     if result.labels_dropped:
@@ -54,6 +56,11 @@ def describe_outside_bins(n_bins: int, max_outside_mm: float) -> str:
     """'3 bins take frames past their edge (max 1.2 mm)': bins short of distinct frames (`ingest`, `info`)."""
     takes = "bin takes frames past its edge" if n_bins == 1 else "bins take frames past their edge"
     return f"{n_bins} {takes} (max {max_outside_mm:.1f} mm)"
+
+
+def describe_repeated_bins(n_bins: int) -> str:
+    """'2 bins hold repeated frames': bins short even of frames past their edges (`ingest`, `info`)."""
+    return f"{n_bins} {'bin holds' if n_bins == 1 else 'bins hold'} repeated frames (too few distinct ones)"
 
 
 def print_failures(failed: Sequence[SubjectFailure]) -> None:

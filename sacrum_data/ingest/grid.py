@@ -63,7 +63,8 @@ class BinSelection:
     n_candidates: Int64Array
     """Distinct frames placed in the bin, (rows, cols)."""
     repeated: BoolArray
-    """The bin holds a frame more than once (allow_repeat), (rows, cols)."""
+    """The bin holds a frame more than once (allow_repeat) or a frame taken for a repeat of the one
+    before it (a bin short of distinct frames), (rows, cols)."""
     center_mm: Float64Array
     """Centre of each segment on its sweep's path, (rows, cols, 3)."""
     n_outside: Int64Array
@@ -91,17 +92,27 @@ def place_frames(
 
 
 def select_bin_frames(
-    layout: SweepLayout, placement: FramePlacement, distinct: BoolArray, config: GridConfig, subject: str
+    layout: SweepLayout,
+    placement: FramePlacement,
+    distinct: BoolArray,
+    config: GridConfig,
+    subject: str,
+    *,
+    repeats: BoolArray | None = None,
 ) -> BinSelection:
     """Choose `frames_per_bin` frames per bin among the distinct frames placed in it.
 
     A bin with fewer takes, as the authors did, the distinct frames of its sweep nearest its centre,
     some of them past its edges (at most REACH_SEGMENTS; counted in `n_outside` and `outside_mm`); such
     a frame may then also be stored in the neighbouring bin. `strict_bins` keeps to the bin's own frames.
+    A bin still short then takes the frames nearest its centre among those and the `repeats` within
+    reach (frames that look like a repeat of the one before, which the authors' rule did not tell
+    apart: a probe that has lost contact shows the same dark image frame after frame); it is flagged
+    `repeated`.
 
     Raises:
-        GridError: if a bin has fewer distinct frames within reach than needed and repeats are not
-            allowed (or none at all); the message names the subject and every short bin.
+        GridError: if a bin has fewer frames within reach than needed and repeats are not allowed (or
+            none at all); the message names the subject and every short bin.
     """
     rows, cols, k = len(layout.sweeps), config.cols, config.frames_per_bin
     frame = np.zeros((rows, cols, k), dtype=np.int64)
@@ -109,15 +120,20 @@ def select_bin_frames(
     n_candidates, n_outside = np.zeros((2, rows, cols), dtype=np.int64)
     outside_mm = np.zeros((rows, cols))
     center = np.zeros((rows, cols, 3))
+    filled = np.zeros((rows, cols), dtype=bool)
     short: list[str] = []
     for sweep in layout.sweeps:
         r, seg = sweep.row, sweep.length_mm / cols
         centres = (np.arange(cols, dtype=np.float64) + 0.5) * seg
         center[r] = sweep.position_at_arc_mm(centres)
         on_row = np.flatnonzero((placement.row == r) & distinct)
+        repeats_on_row = np.flatnonzero((placement.row == r) & repeats) if repeats is not None else None
         for c in range(cols):
             idx, sampling = _pool(placement, on_row, c, seg, config)
             n_candidates[r, c] = np.count_nonzero(placement.col[on_row] == c)
+            if len(idx) < k and repeats_on_row is not None and not config.strict_bins:
+                idx = _with_repeats(placement, idx, repeats_on_row, c, seg)
+                filled[r, c] = True
             if len(idx) == 0 or (len(idx) < k and not config.allow_repeat):
                 short.append(f"({r},{c}): {len(idx)}")
                 continue
@@ -128,8 +144,8 @@ def select_bin_frames(
             past = np.maximum(c * seg - arcs, arcs - (c + 1) * seg)
             outside_mm[r, c] = max(0.0, float(past[outside].max(initial=0.0)))
     if short:
-        raise GridError(_short_message(subject, k, short, config))
-    repeated = (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
+        raise GridError(_short_message(subject, k, short, config, repeats is not None))
+    repeated = filled | (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
     return BinSelection(frame, distance, n_candidates, repeated, center, n_outside, outside_mm)
 
 
@@ -146,14 +162,26 @@ def _pool(
     return on_row[(arc >= low) & (arc <= high)], Sampling.NEAREST
 
 
-def _short_message(subject: str, k: int, short: list[str], config: GridConfig) -> str:
+def _with_repeats(
+    placement: FramePlacement, idx: Int64Array, repeats_on_row: Int64Array, col: int, segment_mm: float
+) -> Int64Array:
+    """A short bin's pool `idx` (its sweep's distinct frames within reach) with the repeats within reach
+    added: the bin then takes the frames nearest its centre among all of them, the authors' rule."""
+    arc = placement.arc_mm[repeats_on_row]
+    low, high = (col - REACH_SEGMENTS) * segment_mm, (col + 1 + REACH_SEGMENTS) * segment_mm
+    return np.sort(np.concatenate([idx, repeats_on_row[(arc >= low) & (arc <= high)]]))
+
+
+def _short_message(subject: str, k: int, short: list[str], config: GridConfig, with_repeats: bool) -> str:
     """What a grid with bins short of frames says: which bins, and what would fill them."""
     reach = "" if config.strict_bins else f" within {REACH_SEGMENTS:g} segment of their edges"
+    if with_repeats and not config.strict_bins:
+        reach += ", repeats included"
     if config.allow_repeat:
         what, advice = "no distinct frame", "Sweep slower, or look for a gap in the poses or the video"
     else:
         what, advice = (
-            f"fewer than {k} distinct frames",
+            f"fewer than {k} {'' if with_repeats and not config.strict_bins else 'distinct '}frames",
             "Sweep slower or pass --allow-repeat to repeat frames",
         )
     if config.strict_bins:

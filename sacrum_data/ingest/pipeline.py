@@ -101,7 +101,12 @@ def ingest_subject(
     placement = place_frames(layout, sync.frame_time_ns, position, valid, config.cols)
     try:
         selection = select_bin_frames(
-            layout, placement, valid & ~decoded.duplicate, settings.grid_config(), inputs.subject_id
+            layout,
+            placement,
+            valid & ~decoded.duplicate,
+            settings.grid_config(),
+            inputs.subject_id,
+            repeats=valid & decoded.duplicate,
         )
     except GridError as error:
         raise GridError(f"'{inputs.frames}': {error}") from error

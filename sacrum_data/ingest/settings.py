@@ -79,8 +79,8 @@ class IngestConfig:
         },
     )
     allow_repeat: bool = _doc(
-        "Fill a bin short of distinct frames (counting those past its edges, unless --strict-bins) by "
-        "repeating them (flagged) instead of failing.",
+        "Fill a bin short of frames (counting those past its edges and those that look like repeats, "
+        "unless --strict-bins) by repeating them (flagged) instead of failing.",
         False,
     )
     strict_bins: bool = _doc(

@@ -352,6 +352,37 @@ def test_frames_beyond_reach_leave_a_bin_short_unless_repeats_are_allowed() -> N
     assert selection.n_outside.tolist() == [[0, 0, 0]]
 
 
+def test_a_bin_of_repeats_takes_the_frames_nearest_its_centre_repeats_included_and_is_flagged() -> None:
+    layout = straight_layout()
+    # Bin (0, 0) holds nine frames that each look like a repeat of the one before (a probe without
+    # contact shows the same dark image); 10.5 to 15 mm, in bin (0, 1), are within its reach.
+    placement = frames_at(layout, [(0, 0.25 + k) for k in range(9)] + FULL_BINS)
+    repeats = placement.arc_mm < 10.0
+    with pytest.raises(GridError, match=r"\(0,0\): 4\. Sweep slower"):
+        select_bin_frames(layout, placement, ~repeats, GridConfig(cols=3), "S01")
+    selection = select_bin_frames(layout, placement, ~repeats, GridConfig(cols=3), "S01", repeats=repeats)
+    assert chosen_arcs(placement, selection, 0, 0) == [3.25, 4.25, 5.25, 6.25, 7.25]
+    assert selection.repeated.tolist() == [[True, False, False]]
+    assert selection.n_outside.tolist() == [[0, 0, 0]]
+    assert selection.n_candidates.tolist() == [[0, 6, 6]]
+    # A bin with enough distinct frames within reach never takes a repeat.
+    some = repeats & (placement.arc_mm > 6.0)
+    selection = select_bin_frames(layout, placement, ~some, GridConfig(cols=3), "S01", repeats=some)
+    assert chosen_arcs(placement, selection, 0, 0) == [1.25, 2.25, 3.25, 4.25, 5.25]
+    assert not selection.repeated.any()
+    # With --strict-bins the bin is refused as before.
+    with pytest.raises(GridError, match=r"fewer than 5 distinct frames \(row,col: count\) \(0,0\): 0\."):
+        select_bin_frames(
+            layout, placement, ~repeats, GridConfig(cols=3, strict_bins=True), "S01", repeats=repeats
+        )
+    # Short even with the repeats: the message counts them.
+    few = np.zeros_like(repeats)
+    message = r"fewer than 5 frames within 0\.5 segment of their edges, repeats included \(row,col: count\) "
+    message += r"\(0,0\): 4\."
+    with pytest.raises(GridError, match=message):
+        select_bin_frames(layout, placement, ~repeats, GridConfig(cols=3), "S01", repeats=few)
+
+
 def test_strict_bins_with_allow_repeat_cycles_the_frames_of_a_short_bin_and_flags_it() -> None:
     layout = straight_layout()
     rows_arcs = [(0, 0.5 + k) for k in range(9)] + [(0, 18.0), (0, 12.0), (0, 15.0)] + FULL_BINS[6:]
