@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -126,15 +127,30 @@ def decode_frames(
     sampler = area_sampler((box.h, box.w), size_hw, MOTION_STRIDE)
     named = pose_transform or inputs.session.pose_transform
     decode = _Pass(inputs, box, size_hw, measure_shift, named, total)
-    try:
-        pts, indices, moves, shifts, images = decode(sampler, keep, progress)
-    except _SampleMismatchError as mismatch:
-        logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
-        pts, indices, moves, shifts, images = decode(None, keep, progress)
+    with _opencv_threads(1):
+        try:
+            pts, indices, moves, shifts, images = decode(sampler, keep, progress)
+        except _SampleMismatchError as mismatch:
+            logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
+            pts, indices, moves, shifts, images = decode(None, keep, progress)
     threshold = DUPLICATE_FRACTION * float(np.median(moves[1:])) if len(moves) > 1 else 0.0
     duplicate = moves <= threshold
     duplicate[0] = False
     return DecodedFrames(pts, images, moves, duplicate, shifts, box, detected, screen, indices)
+
+
+@contextmanager
+def _opencv_threads(count: int) -> Iterator[None]:
+    """OpenCV's own thread pool limited to `count` within: the video decoder's threads already use the
+    cores, and OpenCV splitting each small resize over them as well oversubscribes them (a loop of
+    decode, sample and resize of an MPEG-4 subject: 10.2 s with OpenCV's 2 threads, 7.5 s with 1, on
+    2 cores; docs/benchmarks.md)."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(count)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 class _SampleMismatchError(Exception):

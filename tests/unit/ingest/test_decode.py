@@ -126,6 +126,27 @@ def test_only_the_kept_frames_images_are_made_and_nothing_else_changes(recording
         some.images[4]
 
 
+def test_the_pass_runs_opencv_on_one_thread_and_gives_the_count_back(
+    recording: Recording, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sacrum_data.ingest.decode as decode
+
+    seen: set[int] = set()
+
+    def resize(*args: object) -> npt.NDArray[np.uint8]:
+        seen.add(cv2.getNumThreads())
+        return crop_and_resize(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(decode, "crop_and_resize", resize)
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        decode_frames(video_inputs(recording.lossless), (50, 48))
+        assert (seen, cv2.getNumThreads()) == ({1}, 2)
+    finally:
+        cv2.setNumThreads(before)
+
+
 def test_kept_images_are_held_in_blocks_and_read_back_by_frame_index() -> None:
     images = FrameImages((3, 2))
     kept = list(range(0, 3 * BLOCK_FRAMES, 2))
