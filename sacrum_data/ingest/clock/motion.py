@@ -4,7 +4,6 @@ and in the air, matched against the sweeps; pinned at the sweeps' edges."""
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
 
 from sacrum_data.errors import SyncError
 from sacrum_data.ingest.clock.anchors import find_anchors
@@ -249,17 +248,31 @@ def median_of_5(values: Float64Array) -> Float64Array:
 
 def cross_correlation(a: Float64Array, b: Float64Array) -> Float64Array:
     """Full cross-correlation of `a` with `b` through the FFT: `scipy.signal.correlate(a, b, "full",
-    "fft")` bit for bit (the same transforms of the same lengths), without importing scipy.signal
-    (35 MB and most of the import time of an ingest process)."""
+    "fft")` bit for bit (numpy's FFT is the same pocketfft as scipy's, on transforms of the same
+    lengths), without importing scipy.signal or scipy.fft (0.3-0.5 s of an ingest process's start)."""
     if a.size == 0 or b.size == 0:
         return np.array([])
     if a.size == 1 or b.size == 1:
         return a * b[::-1]
     n = a.size + b.size - 1
-    size = [scipy.fft.next_fast_len(n, True)]
-    spectrum = scipy.fft.rfftn(a, size, axes=[0]) * scipy.fft.rfftn(b[::-1], size, axes=[0])
-    full: Float64Array = scipy.fft.irfftn(spectrum, size, axes=[0])[:n].copy()
+    size = next_fast_len(n)
+    spectrum = np.fft.rfft(a, size) * np.fft.rfft(b[::-1], size)
+    full: Float64Array = np.fft.irfft(spectrum, size)[:n].copy()
     return full
+
+
+def next_fast_len(n: int) -> int:
+    """The smallest 2^i 3^j 5^k >= n: `scipy.fft.next_fast_len(n, real=True)`."""
+    best = 1 << max(0, (n - 1).bit_length())
+    fives = 1
+    while fives < best:
+        threes = fives
+        while threes < best:
+            length = threes << max(0, (-(-n // threes) - 1).bit_length())
+            best = min(best, length)
+            threes *= 3
+        fives *= 5
+    return best
 
 
 def _overlap_correlation(image: Float64Array, robot: Float64Array, lag: int) -> float:

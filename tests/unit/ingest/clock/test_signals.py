@@ -7,10 +7,11 @@ import sys
 
 import numpy as np
 import pytest
+import scipy.fft
 from scipy.ndimage import median_filter
 from scipy.signal import correlate
 
-from sacrum_data.ingest.clock.motion import cross_correlation, median_of_5
+from sacrum_data.ingest.clock.motion import cross_correlation, median_of_5, next_fast_len
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6, 17, 1000, 6758])
@@ -35,10 +36,16 @@ def test_the_correlation_is_scipys_bit_for_bit(n_image: int, n_robot: int) -> No
     np.testing.assert_array_equal(got, expected)
 
 
-def test_the_clock_does_not_import_scipy_signal_or_ndimage() -> None:
+def test_the_fast_lengths_are_scipys() -> None:
+    lengths = [*range(1, 5000), 46113 + 39012 - 1, 2**20 + 1, 3**12 - 7]
+    assert [next_fast_len(n) for n in lengths] == [scipy.fft.next_fast_len(n, True) for n in lengths]
+
+
+def test_the_clock_does_not_import_scipy_signal_ndimage_or_fft() -> None:
     code = (
         "import sys; import sacrum_data.ingest.pipeline; "
-        "print(sorted(m for m in ('scipy.signal', 'scipy.ndimage', 'scipy.stats') if m in sys.modules))"
+        "print(sorted(m for m in ('scipy.signal', 'scipy.ndimage', 'scipy.stats', 'scipy.fft') "
+        "if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
