@@ -304,13 +304,15 @@ def test_sidecar_shorter_than_the_video(case: Case) -> None:
 
 
 def test_bin_short_of_frames(case: Case) -> None:
-    """Frame times stretched to twice their spacing, as from a grabber at half the rate: every sweep
-    gets half the frames and loses its ends, and bins have fewer than 5 even past their edges."""
+    """Frame times stretched to five times their spacing, as from a grabber at a fifth of the rate:
+    every sweep gets a fifth of the frames and loses its ends, and bins have fewer than 5 even past
+    their edges, counting the frames that look like repeats. (At a third of the rate, they fill the
+    bins: 39 bins hold repeated frames, flagged.)"""
     sidecar = _sidecar(case.subject)
     stamps = _read_sidecar(sidecar)
-    _write_sidecar(sidecar, [stamps[0] + 2 * (t - stamps[0]) for t in stamps])
+    _write_sidecar(sidecar, [stamps[0] + 5 * (t - stamps[0]) for t in stamps])
     case.assert_fails(
-        "S02", "fewer than 5 distinct frames within 0.5 segment of their edges", "--allow-repeat"
+        "S02", "fewer than 5 frames within 0.5 segment of their edges, repeats included", "--allow-repeat"
     )
 
 
