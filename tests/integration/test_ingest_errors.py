@@ -306,14 +306,25 @@ def test_sidecar_shorter_than_the_video(case: Case) -> None:
 def test_bin_short_of_frames(case: Case) -> None:
     """Frame times stretched to five times their spacing, as from a grabber at a fifth of the rate:
     every sweep gets a fifth of the frames and loses its ends, and bins have fewer than 5 even past
-    their edges, counting the frames that look like repeats. (At a third of the rate, they fill the
-    bins: 39 bins hold repeated frames, flagged.)"""
+    their edges, counting the frames that look like repeats. At a third of the rate those fill the
+    short bins, which are flagged."""
     sidecar = _sidecar(case.subject)
     stamps = _read_sidecar(sidecar)
     _write_sidecar(sidecar, [stamps[0] + 5 * (t - stamps[0]) for t in stamps])
     case.assert_fails(
         "S02", "fewer than 5 frames within 0.5 segment of their edges, repeats included", "--allow-repeat"
     )
+    _write_sidecar(sidecar, [stamps[0] + 3 * (t - stamps[0]) for t in stamps])
+    result = case.ingest()
+    assert result.exit_code == 0, result.output
+    bins = pd.read_parquet(case.grids / "bins.parquet")
+    subjects = pd.read_parquet(case.grids / "subjects.parquet")
+    s02 = subjects[subjects.subject_id == "S02"].iloc[0]
+    repeated = int(bins[bins.subject_id == "S02"].repeated.sum())
+    assert repeated > 0
+    assert s02.frames_per_bin_repeated == repeated
+    assert "repeated-frames" in list(s02["flags"])
+    assert not bins[bins.subject_id == "S01"].repeated.any()
 
 
 def test_a_pose_gap_leaves_a_bin_short_which_takes_frames_past_its_edges(case: Case) -> None:
