@@ -120,20 +120,19 @@ def select_bin_frames(
     n_candidates, n_outside = np.zeros((2, rows, cols), dtype=np.int64)
     outside_mm = np.zeros((rows, cols))
     center = np.zeros((rows, cols, 3))
-    filled = np.zeros((rows, cols), dtype=bool)
     short: list[str] = []
+    take_repeats = repeats is not None and not config.strict_bins
     for sweep in layout.sweeps:
         r, seg = sweep.row, sweep.length_mm / cols
         centres = (np.arange(cols, dtype=np.float64) + 0.5) * seg
         center[r] = sweep.position_at_arc_mm(centres)
         on_row = np.flatnonzero((placement.row == r) & distinct)
-        repeats_on_row = np.flatnonzero((placement.row == r) & repeats) if repeats is not None else None
+        repeats_on_row = np.flatnonzero((placement.row == r) & repeats) if take_repeats else None
         for c in range(cols):
             idx, sampling = _pool(placement, on_row, c, seg, config)
             n_candidates[r, c] = np.count_nonzero(placement.col[on_row] == c)
-            if len(idx) < k and repeats_on_row is not None and not config.strict_bins:
-                idx = _with_repeats(placement, idx, repeats_on_row, c, seg)
-                filled[r, c] = True
+            if len(idx) < k and repeats_on_row is not None:  # the authors' rule: nearest, repeats too
+                idx = np.sort(np.concatenate([idx, _within_reach(placement, repeats_on_row, c, seg)]))
             if len(idx) == 0 or (len(idx) < k and not config.allow_repeat):
                 short.append(f"({r},{c}): {len(idx)}")
                 continue
@@ -144,8 +143,10 @@ def select_bin_frames(
             past = np.maximum(c * seg - arcs, arcs - (c + 1) * seg)
             outside_mm[r, c] = max(0.0, float(past[outside].max(initial=0.0)))
     if short:
-        raise GridError(_short_message(subject, k, short, config, repeats is not None))
-    repeated = filled | (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
+        raise GridError(_short_message(subject, k, short, config, take_repeats))
+    repeated = (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
+    if take_repeats and repeats is not None:
+        repeated |= repeats[frame].any(axis=2)
     return BinSelection(frame, distance, n_candidates, repeated, center, n_outside, outside_mm)
 
 
@@ -157,31 +158,27 @@ def _pool(
     own = on_row[placement.col[on_row] == col]
     if len(own) >= config.frames_per_bin or config.strict_bins:
         return own, config.sampling
-    arc = placement.arc_mm[on_row]
-    low, high = (col - REACH_SEGMENTS) * segment_mm, (col + 1 + REACH_SEGMENTS) * segment_mm
-    return on_row[(arc >= low) & (arc <= high)], Sampling.NEAREST
+    return _within_reach(placement, on_row, col, segment_mm), Sampling.NEAREST
 
 
-def _with_repeats(
-    placement: FramePlacement, idx: Int64Array, repeats_on_row: Int64Array, col: int, segment_mm: float
-) -> Int64Array:
-    """A short bin's pool `idx` (its sweep's distinct frames within reach) with the repeats within reach
-    added: the bin then takes the frames nearest its centre among all of them, the authors' rule."""
-    arc = placement.arc_mm[repeats_on_row]
+def _within_reach(placement: FramePlacement, frames: Int64Array, col: int, segment_mm: float) -> Int64Array:
+    """Those of `frames` (indices, on one sweep) within REACH_SEGMENTS of bin `col`'s edges."""
+    arc = placement.arc_mm[frames]
     low, high = (col - REACH_SEGMENTS) * segment_mm, (col + 1 + REACH_SEGMENTS) * segment_mm
-    return np.sort(np.concatenate([idx, repeats_on_row[(arc >= low) & (arc <= high)]]))
+    return frames[(arc >= low) & (arc <= high)]
 
 
 def _short_message(subject: str, k: int, short: list[str], config: GridConfig, with_repeats: bool) -> str:
-    """What a grid with bins short of frames says: which bins, and what would fill them."""
+    """What a grid with bins short of frames says: which bins, and what would fill them (`with_repeats`:
+    the frames that look like repeats were counted)."""
     reach = "" if config.strict_bins else f" within {REACH_SEGMENTS:g} segment of their edges"
-    if with_repeats and not config.strict_bins:
+    if with_repeats:
         reach += ", repeats included"
     if config.allow_repeat:
         what, advice = "no distinct frame", "Sweep slower, or look for a gap in the poses or the video"
     else:
         what, advice = (
-            f"fewer than {k} {'' if with_repeats and not config.strict_bins else 'distinct '}frames",
+            f"fewer than {k} {'' if with_repeats else 'distinct '}frames",
             "Sweep slower or pass --allow-repeat to repeat frames",
         )
     if config.strict_bins:

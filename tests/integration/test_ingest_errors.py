@@ -325,6 +325,9 @@ def test_bin_short_of_frames(case: Case) -> None:
     assert s02.frames_per_bin_repeated == repeated
     assert "repeated-frames" in list(s02["flags"])
     assert not bins[bins.subject_id == "S01"].repeated.any()
+    info = runner.invoke(app, ["info", str(case.grids)])
+    assert info.exit_code == 0, info.output
+    assert f"{repeated} bins hold repeated frames (too few distinct ones), in S02" in info.stdout, info.output
 
 
 def test_a_pose_gap_leaves_a_bin_short_which_takes_frames_past_its_edges(case: Case) -> None:
