@@ -2,13 +2,16 @@
 
     .venv/bin/python bench/stop_difficulty.py --preset paper --seed 0      # the default budget: 4,000 updates
     .venv/bin/python bench/stop_difficulty.py --preset hard --variability 1.0 0.6 --steps 2000
+    .venv/bin/python bench/stop_difficulty.py --preset paper --anatomy-variability 0.15 0.05
     .venv/bin/python bench/stop_difficulty.py --preset hard --signatures '{"window_fraction": 0.3}'
 
 Subjects are drawn as `sacrum-data synth` draws them, but the grid is rendered directly (no recording,
 no ingest): 5 frames per bin, 0.7 mm apart along the sweep around the bin centre, resized to the
 training size; a bin is sacrum when the sacrum lies under at least 25 % of the aperture at its centre
 (the rule of `label --from-truth`). The stop classifier of `sacrum-train classifier` is trained on the
-first subjects (25 / 4 / 5 for 34) and scored on the test subjects' frames. The paper reports > 99 %
+first subjects (25 / 4 / 5 for 34) and scored on the test subjects' frames: the model the trainer
+delivers (best.pt, chosen on the validation subjects; MS-DQN stops with it), and the final model as
+`final_*` (what this bench reported until session 10). The paper reports > 99 %
 accuracy for its stop classifier on real recordings: a preset meant to be as hard as the paper's data
 should let the classifier come close to that (`paper` is calibrated on this bench, docs/benchmarks.md).
 """
@@ -34,8 +37,10 @@ from sacrum_data.synth.scene import subject_renderer
 from sacrum_data.synth.subject_params import SignatureRanges
 from sacrum_train.config import SupervisedConfig
 from sacrum_train.data import make_grid_data
-from sacrum_train.runs import RunFolder
+from sacrum_train.models import FrameClassifier
+from sacrum_train.runs import RunFolder, load_checkpoint_file
 from sacrum_train.supervised import score_classifier, train_frame_classifier
+from sacrum_train.workflow import load_stop_classifier
 
 COLS = 15
 THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
@@ -133,17 +138,35 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
     )
     with tempfile.TemporaryDirectory() as tmp:
         run = RunFolder.create(Path(tmp) / "run", "classifier", config, data, "cpu")
-        model = train_frame_classifier(data, config, run, stop=True)
+        final = train_frame_classifier(data, config, run, stop=True)
+        # What `sacrum-train classifier` delivers and MS-DQN stops with: best.pt, chosen on val.
+        delivered = load_stop_classifier(run.checkpoint_path("best"), "cpu")
+        best_step = int(load_checkpoint_file(run.checkpoint_path("best"))["step"])
+    test_fraction = np.stack([g[2] for g in grids[n - test :]]).reshape(test, -1)
+    result: dict[str, Any] = {
+        "subjects": n,
+        "sacrum_fraction": round(float(data.goals.float().mean()), 3),
+        "best_step": best_step,
+    }
+    result |= model_figures(delivered, data, test_fraction, "")
+    result |= model_figures(final, data, test_fraction, "final_")
+    return result | {
+        "render_s": round(render_s, 1),
+        "total_s": round(time.perf_counter() - started, 1),
+    }
+
+
+def model_figures(
+    model: FrameClassifier, data: Any, test_fraction: npt.NDArray[np.float64], prefix: str
+) -> dict[str, Any]:
+    """A classifier's test figures at 0.5 and at the threshold of best validation accuracy (training
+    sees half sacrum frames; the cohort ~13 %), and where it errs."""
     scores = score_classifier(model, data, "test")
-    # The threshold of best validation accuracy (training sees half sacrum frames; the cohort ~13 %).
     val = {t: score_classifier(model, data, "val", threshold=t).accuracy for t in THRESHOLDS}
     chosen = max(val, key=lambda t: (val[t], -t))
     tuned = score_classifier(model, data, "test", threshold=chosen)
-    test_fraction = np.stack([g[2] for g in grids[n - test :]]).reshape(test, -1)
     probability = frame_probabilities(model, data, "test")
-    return {
-        "subjects": n,
-        "sacrum_fraction": round(float(data.goals.float().mean()), 3),
+    figures = {
         "accuracy": round(scores.accuracy, 3),
         "balanced_accuracy": round(scores.balanced_accuracy, 3),
         "precision": round(scores.precision, 3),
@@ -155,9 +178,21 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
         "tuned_recall": round(tuned.recall, 3),
         "errors_at_0.5": error_breakdown(probability, test_fraction, 0.5),
         "errors_at_val_threshold": error_breakdown(probability, test_fraction, chosen),
-        "render_s": round(render_s, 1),
-        "total_s": round(time.perf_counter() - started, 1),
     }
+    return {prefix + k: v for k, v in figures.items()}
+
+
+def spread_variants(base: Preset, args: argparse.Namespace) -> list[Preset]:
+    """The preset once per spread asked for on the command line (the preset itself when none is)."""
+    if args.variability:
+        return [
+            dataclasses.replace(base, anatomy_variability=v, imaging_variability=v) for v in args.variability
+        ]
+    if args.anatomy_variability:
+        return [dataclasses.replace(base, anatomy_variability=v) for v in args.anatomy_variability]
+    if args.imaging_variability:
+        return [dataclasses.replace(base, imaging_variability=v) for v in args.imaging_variability]
+    return [base]
 
 
 def main() -> None:
@@ -165,7 +200,14 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--preset", default="paper")
-    parser.add_argument("--variability", type=float, nargs="*", help="override the preset's spread")
+    spreads = parser.add_mutually_exclusive_group()
+    spreads.add_argument("--variability", type=float, nargs="*", help="override both of the preset's spreads")
+    spreads.add_argument(
+        "--anatomy-variability", type=float, nargs="*", help="override the anatomical spread only"
+    )
+    spreads.add_argument(
+        "--imaging-variability", type=float, nargs="*", help="override the imaging spread only"
+    )
     parser.add_argument("--lstv", type=float, help="override the transitional-vertebra probability")
     parser.add_argument(
         "--signatures", type=json.loads, default={}, help="override SignatureRanges fields (JSON object)"
@@ -190,14 +232,14 @@ def main() -> None:
         fields = {**dataclasses.asdict(base.signatures), **args.signatures}
         ranges: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
         base = dataclasses.replace(base, signatures=SignatureRanges(**ranges))
-    for variability in args.variability or [base.variability]:
-        preset = dataclasses.replace(base, variability=variability)
+    for preset in spread_variants(base, args):
         result = {
             "preset": args.preset,
             "seed": args.seed,
             "steps": args.steps,
             "train": args.train,
-            "variability": variability,
+            "anatomy_variability": preset.anatomy_variability,
+            "imaging_variability": preset.imaging_variability,
             "lstv": preset.lstv_probability,
             "signatures": dataclasses.asdict(preset.signatures),
         }

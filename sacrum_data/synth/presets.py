@@ -30,8 +30,12 @@ class Preset:
     """
 
     name: PresetName
-    variability: float
-    """Scale of every anatomical and imaging spread (0.3 easy, 1.0 hard, 1.5 extreme)."""
+    anatomy_variability: float
+    """Scale of the spread between subjects' bodies (`draw_subject`: fat and bone depths, vertebra
+    sizes, bone shapes): 0.3 easy, 1.0 hard, 1.5 extreme."""
+    imaging_variability: float
+    """Scale of the spread of how they are imaged (`draw_imaging`: gain, grey map, attenuation, focus,
+    tissue echoes, coupling; and the gain's drift from sweep to sweep)."""
     lstv_probability: float
     """Probability of a lumbosacral transitional vertebra (sacralised L5 or lumbarised S1)."""
     image_shape_px: tuple[int, int]
@@ -82,7 +86,8 @@ class Preset:
 # `paper` before its calibration (issue 14): harder to stop on than the authors' data.
 _HARD = Preset(
     name=PresetName.HARD,
-    variability=1.0,
+    anatomy_variability=1.0,
+    imaging_variability=1.0,
     lstv_probability=0.12,
     image_shape_px=(280, 156),
     sweep_length_mm=(160.0, 200.0),
@@ -111,7 +116,8 @@ _HARD = Preset(
 PRESETS: dict[PresetName, Preset] = {
     PresetName.TINY: Preset(
         name=PresetName.TINY,
-        variability=0.3,
+        anatomy_variability=0.3,
+        imaging_variability=0.3,
         lstv_probability=0.0,
         image_shape_px=(96, 64),
         sweep_length_mm=(120.0, 120.0),
@@ -139,7 +145,8 @@ PRESETS: dict[PresetName, Preset] = {
     ),
     PresetName.EASY: Preset(
         name=PresetName.EASY,
-        variability=0.3,
+        anatomy_variability=0.3,
+        imaging_variability=0.3,
         lstv_probability=0.0,
         image_shape_px=(280, 156),
         sweep_length_mm=(170.0, 190.0),
@@ -170,7 +177,8 @@ PRESETS: dict[PresetName, Preset] = {
     PresetName.PAPER: dataclasses.replace(
         _HARD,
         name=PresetName.PAPER,
-        variability=0.5,
+        anatomy_variability=0.05,
+        imaging_variability=0.5,
         lstv_probability=0.0,
         signatures=SignatureRanges(
             sacrum_inclination_deg=(0.0, 8.0),
@@ -182,7 +190,8 @@ PRESETS: dict[PresetName, Preset] = {
     PresetName.HARD: _HARD,
     PresetName.EXTREME: Preset(
         name=PresetName.EXTREME,
-        variability=1.5,
+        anatomy_variability=1.5,
+        imaging_variability=1.5,
         lstv_probability=0.25,
         image_shape_px=(280, 156),
         sweep_length_mm=(150.0, 220.0),

@@ -69,11 +69,11 @@ def draw_session(seed: int, index: int, preset: Preset) -> SubjectSession:
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, index]).spawn(7)]
     params = draw_subject(
         streams[0],
-        variability=preset.variability,
+        variability=preset.anatomy_variability,
         lstv_probability=preset.lstv_probability,
         signatures=preset.signatures,
     )
-    imaging = draw_imaging(streams[1], variability=preset.variability)
+    imaging = draw_imaging(streams[1], variability=preset.imaging_variability)
     trajectory = build_trajectory(draw_sweep_plan(streams[2], preset, n_sweeps=N_SWEEPS), preset)
     setup = draw_robot_setup(streams[3], preset, N_SWEEPS)
     clock = draw_grabber_clock(streams[4], preset, trajectory.duration_s)
@@ -90,7 +90,7 @@ def draw_session(seed: int, index: int, preset: Preset) -> SubjectSession:
         epoch_ns=epoch_s * 10**9 + int(extra.integers(0, 10**9)),
         has_timestamps=bool(extra.random() < preset.timestamps_probability),
         render_seed=int(extra.integers(0, 2**31)),
-        gain_per_sweep_db=extra.normal(0.0, 1.0 * preset.variability, N_SWEEPS),
+        gain_per_sweep_db=extra.normal(0.0, 1.0 * preset.imaging_variability, N_SWEEPS),
     )
 
 

@@ -73,9 +73,10 @@ def test_paper_records_as_hard_does_and_hard_keeps_the_uncalibrated_shapes() -> 
     from sacrum_data.synth.subject_params import SignatureRanges
 
     paper, hard = get_preset("paper"), get_preset("hard")
-    calibrated = {"name", "variability", "lstv_probability", "signatures"}
+    calibrated = {"name", "anatomy_variability", "imaging_variability", "lstv_probability", "signatures"}
     assert {k: v for k, v in dataclasses.asdict(paper).items() if k not in calibrated} == {
         k: v for k, v in dataclasses.asdict(hard).items() if k not in calibrated
     }
-    assert (hard.variability, hard.lstv_probability, hard.signatures) == (1.0, 0.12, SignatureRanges())
-    assert paper.variability < hard.variability
+    assert (hard.anatomy_variability, hard.imaging_variability) == (1.0, 1.0)
+    assert (hard.lstv_probability, hard.signatures) == (0.12, SignatureRanges())
+    assert paper.anatomy_variability < paper.imaging_variability < hard.imaging_variability
