@@ -16,7 +16,8 @@ class PresetName(StrEnum):
     TINY = "tiny"
     EASY = "easy"
     PAPER = "paper"
-    """Calibrated to the authors' data: their stop classifier's > 99 % on unseen subjects."""
+    """Calibrated towards the authors' data, whose stop classifier scored > 99 % on unseen subjects
+    (ours: 0.981 accuracy, 0.969 balanced, over 3 cohort seeds; docs/benchmarks.md)."""
     HARD = "hard"
     """The `paper` preset before its calibration: harder to stop on than the authors' data."""
     EXTREME = "extreme"
