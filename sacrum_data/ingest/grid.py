@@ -121,13 +121,13 @@ def select_bin_frames(
     outside_mm = np.zeros((rows, cols))
     center = np.zeros((rows, cols, 3))
     short: list[str] = []
-    take_repeats = repeats is not None and not config.strict_bins
+    takeable = None if config.strict_bins else repeats  # the repeats a short bin may take
     for sweep in layout.sweeps:
         r, seg = sweep.row, sweep.length_mm / cols
         centres = (np.arange(cols, dtype=np.float64) + 0.5) * seg
         center[r] = sweep.position_at_arc_mm(centres)
         on_row = np.flatnonzero((placement.row == r) & distinct)
-        repeats_on_row = np.flatnonzero((placement.row == r) & repeats) if take_repeats else None
+        repeats_on_row = np.flatnonzero((placement.row == r) & takeable) if takeable is not None else None
         for c in range(cols):
             idx, sampling = _pool(placement, on_row, c, seg, config)
             n_candidates[r, c] = np.count_nonzero(placement.col[on_row] == c)
@@ -143,10 +143,10 @@ def select_bin_frames(
             past = np.maximum(c * seg - arcs, arcs - (c + 1) * seg)
             outside_mm[r, c] = max(0.0, float(past[outside].max(initial=0.0)))
     if short:
-        raise GridError(_short_message(subject, k, short, config, take_repeats))
+        raise GridError(_short_message(subject, k, short, config, takeable is not None))
     repeated = (np.diff(np.sort(frame, axis=2), axis=2) == 0).any(axis=2)
-    if take_repeats and repeats is not None:
-        repeated |= repeats[frame].any(axis=2)
+    if takeable is not None:
+        repeated |= takeable[frame].any(axis=2)
     return BinSelection(frame, distance, n_candidates, repeated, center, n_outside, outside_mm)
 
 
