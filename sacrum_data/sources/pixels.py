@@ -7,7 +7,7 @@ a JPEG range tag) is kept, limited range is stretched to 0-255, an unspecified r
 treated as limited (FFmpeg's convention). Gray pixel formats (FFV1 ``gray``) hold the values as
 they are unless tagged limited. RGB formats (screen-capture codecs, FFV1 ``bgr0``) become BT.601
 luma, ``0.299 R + 0.587 G + 0.114 B``, as ``cv2.cvtColor`` computes it. For 8-bit YUV the Y plane
-is used directly (one table look-up per pixel), so conversion adds little to the decode time.
+is used directly (one vectorised stretch per pixel), so conversion adds little to the decode time.
 
 Image arrays (PNG, image messages) go through ``convert_to_gray8``: 16-bit samples are mapped to
 8 bits by a fixed scale, never by each image's own range, so gray levels stay comparable across frames.
@@ -27,7 +27,15 @@ from av.video.reformatter import ColorRange
 
 from sacrum_data.records import CropBox
 
-__all__ = ["ChannelOrder", "LumaRange", "convert_to_gray8", "frame_to_gray", "luma_range"]
+__all__ = [
+    "ChannelOrder",
+    "LumaRange",
+    "convert_to_gray8",
+    "frame_to_gray",
+    "limited_to_full_levels",
+    "luma_range",
+    "stretch_limited_range",
+]
 
 
 class LumaRange(StrEnum):
@@ -89,12 +97,26 @@ def _is_full_range(pix_fmt: str, color_range: int) -> bool:
     return luma is LumaRange.FULL
 
 
-def _limited_to_full_lut() -> npt.NDArray[np.uint8]:
+def limited_to_full_levels() -> npt.NDArray[np.uint8]:
+    """The full-range level of each limited-range one, ``round((y - 16) * 255 / 219)`` clipped to 0-255."""
     levels = (np.arange(256, dtype=np.float64) - 16.0) * 255.0 / 219.0
     return np.clip(np.round(levels), 0, 255).astype(np.uint8)
 
 
-_LIMITED_TO_FULL = _limited_to_full_lut()
+_BLACK_LEVEL = np.array([16.0])
+"""Limited range's black, as the scalar OpenCV subtracts from every pixel (saturating at 0)."""
+
+
+def stretch_limited_range(luma: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+    """``limited_to_full_levels`` applied to every pixel, as a new array.
+
+    Two vectorised passes (a saturating subtract, then a scale rounded to nearest) take about half the
+    time of a table look-up (``cv2.LUT`` is not vectorised). They give the table's levels exactly: no
+    ``(y - 16) * 255 / 219`` lies within 1/438 of a rounding tie, far beyond float32's error
+    (tests/unit/sources/test_pixels.py checks all 256 levels).
+    """
+    shifted = cv2.subtract(luma, _BLACK_LEVEL)
+    return np.asarray(cv2.convertScaleAbs(shifted, dst=shifted, alpha=255.0 / 219.0), dtype=np.uint8)
 
 
 def frame_to_gray(frame: av.VideoFrame, box: CropBox | None) -> npt.NDArray[np.uint8]:
@@ -108,7 +130,7 @@ def frame_to_gray(frame: av.VideoFrame, box: CropBox | None) -> npt.NDArray[np.u
         luma = rows.reshape(plane.height, plane.line_size)[:, : frame.width]
         if box is not None:
             luma = luma[box.slices]
-        return luma.copy() if full_range else np.asarray(cv2.LUT(luma, _LIMITED_TO_FULL), dtype=np.uint8)
+        return luma.copy() if full_range else stretch_limited_range(luma)
     if route is _Route.RGB:
         bgr = frame.to_ndarray(format="bgr24")
         if box is not None:

@@ -11,7 +11,13 @@ import pytest
 from av.video.reformatter import ColorRange
 
 from sacrum_data.records import CropBox
-from sacrum_data.sources.pixels import ChannelOrder, LumaRange, convert_to_gray8
+from sacrum_data.sources.pixels import (
+    ChannelOrder,
+    LumaRange,
+    convert_to_gray8,
+    limited_to_full_levels,
+    stretch_limited_range,
+)
 from sacrum_data.sources.video import probe_video
 from sacrum_data.synth.video_writer import VideoCodec
 from tests.unit.sources.videofactory import (
@@ -137,6 +143,18 @@ def test_limited_range_levels_are_stretched_exactly(tmp_path: Path) -> None:
     assert set(np.unique(gray[:, :40])) == {0}
     assert set(np.unique(gray[:, 40:80])) == {128}
     assert set(np.unique(gray[:, 80:])) == {255}
+
+
+def test_limited_range_stretch_gives_every_level_of_the_table() -> None:
+    """All 256 input levels, in a strided crop of a wider plane as the decoder hands them over."""
+    plane = np.zeros((20, 64), np.uint8)
+    plane[2:18, 8:24] = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    view = plane[2:18, 8:24]
+    stretched = stretch_limited_range(view)
+    np.testing.assert_array_equal(stretched, limited_to_full_levels()[view])
+    assert stretched.flags.c_contiguous
+    assert not np.shares_memory(stretched, plane)
+    assert limited_to_full_levels()[[0, 16, 126, 235, 255]].tolist() == [0, 0, 128, 255, 255]
 
 
 def test_box_on_limited_and_rgb_routes_matches_full_frame(tmp_path: Path) -> None:
