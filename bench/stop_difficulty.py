@@ -4,6 +4,7 @@
     .venv/bin/python bench/stop_difficulty.py --preset hard --variability 1.0 0.6 --steps 2000
     .venv/bin/python bench/stop_difficulty.py --preset paper --anatomy-variability 0.15 0.05
     .venv/bin/python bench/stop_difficulty.py --preset hard --signatures '{"window_fraction": 0.3}'
+    .venv/bin/python bench/stop_difficulty.py --preset paper --seed 0 --band-only   # no training
 
 Subjects are drawn as `sacrum-data synth` draws them, but the grid is rendered directly (no recording,
 no ingest): 5 frames per bin, 0.7 mm apart along the sweep around the bin centre, resized to the
@@ -45,6 +46,8 @@ from sacrum_train.workflow import load_stop_classifier
 COLS = 15
 THRESHOLDS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 FRAME_STEPS_MM = (-1.4, -0.7, 0.0, 0.7, 1.4)
+BAND_MARGINS = (0.02, 0.05, 0.1)
+"""Margins around the label's 25 % threshold, in fractions of the aperture over the sacrum."""
 
 
 Grid = tuple[npt.NDArray[np.uint8], npt.NDArray[np.bool_], npt.NDArray[np.float64]]
@@ -113,8 +116,18 @@ def error_breakdown(
     }
 
 
-def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
-    """Render a cohort, train the stop classifier on its train subjects, score it on the test subjects."""
+def threshold_band(fraction: npt.NDArray[np.float64]) -> dict[str, Any]:
+    """How many test bins lie near the label's 25 % threshold, and the accuracy of a classifier that
+    reads the fraction to within each margin and guesses inside it (right half the time): the ceiling
+    the threshold itself sets, whatever the images show."""
+    near = {str(m): int((np.abs(fraction - 0.25) < m).sum()) for m in BAND_MARGINS}
+    ceiling = {m: round(1 - count / (2 * fraction.size), 4) for m, count in near.items()}
+    return {"bins": int(fraction.size), "within": near, "accuracy_if_guessed_within": ceiling}
+
+
+def score(preset: Preset, args: argparse.Namespace) -> dict[str, Any]:
+    """Render a cohort, train the stop classifier on its train subjects, score it on the test subjects
+    (`--band-only`: only how near the label's threshold the test bins lie)."""
     started = time.perf_counter()
     grids = cohort_grids(preset, args)
     render_s = time.perf_counter() - started
@@ -122,6 +135,10 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
     grids = [g for g in grids if g[1].any()]
     n = len(grids)
     test, val = args.test, args.val
+    test_fraction = np.stack([g[2] for g in grids[n - test :]]).reshape(test, -1)
+    band = {"threshold_band": threshold_band(test_fraction)}
+    if args.band_only:
+        return {"subjects": n} | band
     splits = {
         "train": range(n - val - test),
         "val": range(n - val - test, n - test),
@@ -142,12 +159,11 @@ def score(preset: Preset, args: argparse.Namespace) -> dict[str, float]:
         # What `sacrum-train classifier` delivers and MS-DQN stops with: best.pt, chosen on val.
         delivered = load_stop_classifier(run.checkpoint_path("best"), "cpu")
         best_step = int(load_checkpoint_file(run.checkpoint_path("best"))["step"])
-    test_fraction = np.stack([g[2] for g in grids[n - test :]]).reshape(test, -1)
     result: dict[str, Any] = {
         "subjects": n,
         "sacrum_fraction": round(float(data.goals.float().mean()), 3),
         "best_step": best_step,
-    }
+    } | band
     result |= model_figures(delivered, data, test_fraction, "")
     result |= model_figures(final, data, test_fraction, "final_")
     return result | {
@@ -222,6 +238,9 @@ def main() -> None:
         "--train", type=json.loads, default={}, help="override SupervisedConfig fields (JSON object)"
     )
     parser.add_argument("--cache", type=Path, help="keep rendered grids here and reuse them")
+    parser.add_argument(
+        "--band-only", action="store_true", help="only count the test bins near the label's threshold"
+    )
     args = parser.parse_args()
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
