@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
+from sacrum_data import quaternions
 from sacrum_data.errors import SyncError
 from sacrum_data.records import BoolArray, Float64Array, Int64Array, PoseTrack
 
@@ -34,7 +34,7 @@ def interpolate_poses(
     quat = np.full((len(time_ns), 4), np.nan)
     position[valid] = np.stack([np.interp(query, rel, track.position_mm[:, k]) for k in range(3)], axis=1)
     if valid.any():
-        quat[valid] = Slerp(rel, Rotation.from_quat(track.orientation_xyzw))(query).as_quat()
+        quat[valid] = quaternions.slerp(rel, track.orientation_xyzw, query)
     return position, quat, valid
 
 

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation, Slerp
 
+from sacrum_data import quaternions
 from sacrum_data.records import Float64Array, Int64Array, PoseCandidate, PoseKind
 from sacrum_data.sources.bags import Recording, stamp_ns
 from sacrum_data.sources.pose_samples import NS_PER_S, Edge, PoseSamples, SampleRows, is_moving, rate_hz
@@ -147,16 +147,16 @@ def compose_chain(chain: list[TfEdge], label: str) -> tuple[PoseSamples, list[st
     times = reference.stamp_ns
     keep = np.ones(len(times), dtype=bool)
     position_m = np.zeros((len(times), 3))
-    rotation = Rotation.identity(len(times))
+    rotation = np.tile([0.0, 0.0, 0.0, 1.0], (len(times), 1))
     for edge in chain:
         if edge.rigid:  # constant: the last value holds
             part_position, part_rotation = edge.samples.position_m[-1], edge.samples.orientation_xyzw[-1]
         else:
             part_position, part_rotation, inside = interpolate_samples(edge.samples, times)
             keep &= inside
-        position_m = position_m + rotation.apply(part_position)
-        rotation = rotation * Rotation.from_quat(part_rotation)
-    composed = replace(reference, position_m=position_m, orientation_xyzw=rotation.as_quat())
+        position_m = position_m + quaternions.rotate(rotation, part_position)
+        rotation = quaternions.multiply(rotation, quaternions.normalized(part_rotation))
+    composed = replace(reference, position_m=position_m, orientation_xyzw=rotation)
     notes = []
     if n_outside := int(np.count_nonzero(~keep)):
         notes.append(
@@ -180,5 +180,4 @@ def interpolate_samples(
     inside = (query_s >= known_s[0]) & (query_s <= known_s[-1])
     query_s = np.clip(query_s, known_s[0], known_s[-1])
     position = np.column_stack([np.interp(query_s, known_s, samples.position_m[:, k]) for k in range(3)])
-    rotation = Slerp(known_s, Rotation.from_quat(samples.orientation_xyzw))(query_s)
-    return position, rotation.as_quat(), inside
+    return position, quaternions.slerp(known_s, samples.orientation_xyzw, query_s), inside

@@ -13,8 +13,8 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from sacrum_data import quaternions
 from sacrum_data.errors import RecordingError
 from sacrum_data.records import BoolArray, Float64Array, PoseCandidate, PoseKind, PoseTrack
 from sacrum_data.sources.plus.sequence import PlusSequence
@@ -239,7 +239,7 @@ def _samples(sequence: PlusSequence, transform: SequenceTransform, keep: BoolArr
     u, _, vt = np.linalg.svd(matrices[:, :3, :3])
     # The nearest rotation to each block (its polar factor); a mirrored block loses its last axis' sign.
     u[:, :, 2] *= np.sign(np.linalg.det(u @ vt))[:, None]
-    quat = Rotation.from_matrix(u @ vt).as_quat() if len(index) else np.empty((0, 4))
+    quat = quaternions.from_matrix(u @ vt)
     return PoseSamples(index, stamps, stamps.copy(), matrices[:, :3, 3] * 1e-3, quat.reshape(-1, 4))
 
 
