@@ -49,7 +49,7 @@ class FrameImages:
     """The kept frames' images, (H, W) uint8 each, by frame index; `len` counts every decoded frame."""
 
     def __init__(self, size_hw: tuple[int, int]) -> None:
-        self._size_hw = size_hw
+        self.size_hw = size_hw
         self._blocks: list[npt.NDArray[np.uint8]] = []
         self._slot: dict[int, int] = {}
         self.n_frames = 0
@@ -75,7 +75,7 @@ class FrameImages:
     def add(self, index: int, image: npt.NDArray[np.uint8]) -> None:
         slot = len(self._slot)
         if slot % BLOCK_FRAMES == 0:
-            self._blocks.append(np.empty((BLOCK_FRAMES, *self._size_hw), np.uint8))
+            self._blocks.append(np.empty((BLOCK_FRAMES, *self.size_hw), np.uint8))
         self._blocks[-1][slot % BLOCK_FRAMES] = image
         self._slot[index] = slot
 
@@ -137,6 +137,31 @@ def decode_frames(
     duplicate = moves <= threshold
     duplicate[0] = False
     return DecodedFrames(pts, images, moves, duplicate, shifts, box, detected, screen, indices)
+
+
+def decode_again(
+    inputs: SubjectInputs,
+    decoded: DecodedFrames,
+    indices: Int64Array,
+    *,
+    pose_transform: str | None = None,
+) -> Iterator[tuple[int, npt.NDArray[np.uint8]]]:
+    """The images of frames `indices` (sorted, each once) of a source decoded already, as (index, image),
+    from a second pass that cuts `decoded`'s crop (not searched again) and ends at the last of them."""
+    size_hw = decoded.images.size_hw
+    whole = CropBox(0, 0, decoded.crop.w, decoded.crop.h)
+    named = pose_transform or inputs.session.pose_transform  # as decode_frames chose the frames
+    wanted = iter(int(i) for i in indices)
+    next_index = next(wanted, None)
+    with _opencv_threads(1):
+        for n, frame in enumerate(_iter_frames(inputs, box=decoded.crop, pose_transform=named)):
+            if next_index is None:
+                break
+            if n == next_index:
+                yield n, crop_and_resize(frame.gray, whole, size_hw)
+                next_index = next(wanted, None)
+    if next_index is not None:
+        raise RecordingError(f"'{inputs.frames}' ended before frame {next_index} when decoded again.")
 
 
 @contextmanager

@@ -20,7 +20,7 @@ from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
 from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
-from sacrum_data.ingest.decode import DecodedFrames, decode_frames
+from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
 from sacrum_data.ingest.grid import place_frames, select_bin_frames
@@ -176,19 +176,19 @@ def _keep_rule(
 def _with_chosen_images(
     inputs: SubjectInputs, settings: SubjectSettings, decoded: DecodedFrames, chosen: Int64Array
 ) -> DecodedFrames:
-    """`decoded` with the images of every chosen frame: as decoded, or from a second pass where the decode's
-    guess (`keep_frames`) left out some chosen frame's image."""
+    """`decoded` with the images of every chosen frame: as decoded, or added from a second pass where the
+    decode's guess (`keep_frames`) left out some chosen frame's image. That pass ends at the last frame
+    missing (a miss costs the decode up to it, not a whole one)."""
     wanted = np.unique(chosen)
-    missing = int((~decoded.images.holds(wanted)).sum())
-    if not missing:
+    missing = wanted[~decoded.images.holds(wanted)]
+    if not len(missing):
         return decoded
-    logger.info("%s: %d chosen frames were not kept; decoding again for them", inputs.subject_id, missing)
-    chosen_only = np.zeros(len(decoded.pts_ns), dtype=bool)
-    chosen_only[wanted] = True
-    keep = KeepFrames(candidates=chosen_only, skip_repeats=False)
-    size_hw = settings.config.frame_size_hw
-    again = decode_frames(inputs, size_hw, pose_transform=settings.pose_transform, keep=keep)
-    return replace(decoded, images=again.images)
+    logger.info(
+        "%s: %d chosen frames were not kept; decoding again for them", inputs.subject_id, len(missing)
+    )
+    for index, image in decode_again(inputs, decoded, missing, pose_transform=settings.pose_transform):
+        decoded.images.add(index, image)
+    return decoded
 
 
 def subject_sources(inputs: SubjectInputs) -> tuple[SourceFile, ...]:

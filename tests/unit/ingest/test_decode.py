@@ -12,9 +12,10 @@ import numpy.typing as npt
 import pytest
 
 from sacrum_data.errors import RecordingError
+from sacrum_data.ingest import decode
 from sacrum_data.ingest.area_samples import area_sampler
 from sacrum_data.ingest.crop import crop_and_resize
-from sacrum_data.ingest.decode import BLOCK_FRAMES, MOTION_STRIDE, FrameImages, decode_frames
+from sacrum_data.ingest.decode import BLOCK_FRAMES, MOTION_STRIDE, FrameImages, decode_again, decode_frames
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
 from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.session import SessionSettings
@@ -124,6 +125,31 @@ def test_only_the_kept_frames_images_are_made_and_nothing_else_changes(recording
         np.testing.assert_array_equal(some.images[i], every.images[i])
     with pytest.raises(IndexError, match="frame 4 "):
         some.images[4]
+
+
+def test_decoding_again_gives_the_frames_asked_for_and_ends_at_the_last(
+    recording: Recording, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    inputs = video_inputs(recording.h264)
+    every = decode_frames(inputs, (37, 41))
+    none_kept = np.zeros(N_FRAMES, dtype=bool)
+    some = decode_frames(inputs, (37, 41), keep=KeepFrames(candidates=none_kept))
+    pulled: list[int] = []
+    iter_frames = decode._iter_frames
+
+    def counting(*args: object, **kwargs: object) -> object:
+        for frame in iter_frames(*args, **kwargs):  # type: ignore[arg-type]
+            pulled.append(frame.index)
+            yield frame
+
+    monkeypatch.setattr(decode, "_iter_frames", counting)
+    again = dict(decode_again(inputs, some, np.array([3, 11, 17])))
+    assert sorted(again) == [3, 11, 17]
+    for i, image in again.items():
+        np.testing.assert_array_equal(image, every.images[i])
+    assert max(pulled) <= 18  # the pass stopped after frame 17 (the next one read, at most)
+    with pytest.raises(RecordingError, match=f"ended before frame {N_FRAMES}"):
+        list(decode_again(inputs, some, np.array([5, N_FRAMES])))
 
 
 def test_the_pass_runs_opencv_on_one_thread_and_gives_the_count_back(
