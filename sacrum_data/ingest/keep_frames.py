@@ -3,7 +3,7 @@
 A bin takes a few frames near its centre, on a sweep, that do not repeat the frame before: about one frame
 in eight of a recording. Only kept frames are resized whole and held (`decode.decode_frames`), which is
 most of what ingest costs beyond the decode and most of its memory. A guess here never changes a result:
-ingest checks that every frame it chose was kept, and decodes again for them otherwise.
+ingest checks that every frame it chose was kept, and otherwise decodes again up to the last one missing.
 
 - With frame times known before decoding (a timestamps sidecar), the frames the bins would take are
   known too, but for repeats: the caller gives each bin's nearest frames, twice as many as it takes
