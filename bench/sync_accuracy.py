@@ -32,7 +32,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from sacrum_data.ingest.clock import SyncConfig, SyncResult, sync_from_motion
-from sacrum_data.ingest.decode import decode_frames
+from sacrum_data.ingest.decode import decode_frames, repeated_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import interpolate_poses
 from sacrum_data.ingest.grid import GridConfig, place_frames, select_bin_frames
@@ -137,7 +137,8 @@ def _in_true_bin(
     position, _, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     placement = place_frames(layout, sync.frame_time_ns, position, valid, config.cols)
     grid = GridConfig(config.cols, config.frames_per_bin, config.sampling, allow_repeat=True)
-    selection = select_bin_frames(layout, placement, valid & ~motion.duplicate, grid, inputs.subject_id)
+    repeated = repeated_frames(motion.motion, scale_from=valid & (placement.row >= 0))  # as ingest does
+    selection = select_bin_frames(layout, placement, valid & ~repeated, grid, inputs.subject_id)
     rows, cols, k = selection.frame.shape
     row = np.broadcast_to(np.arange(rows)[:, None, None], (rows, cols, k))
     col = np.broadcast_to(np.arange(cols)[None, :, None], (rows, cols, k))

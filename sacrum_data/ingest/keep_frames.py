@@ -13,8 +13,9 @@ ingest checks that every frame it chose was kept, and otherwise decodes again up
   moving between sweeps it stands or changes without sliding. A sweep's first frames, before the slide
   shows, lie far from any bin's centre.
 - Either way a frame that barely changed from the one before (below `REPEAT_GUESS` of the median
-  motion so far) is taken for a repeat, which no bin takes (`decode.DUPLICATE_FRACTION` of the whole
-  recording's median decides that, after the decode).
+  motion so far) is taken for a repeat, which no bin takes (`decode.repeated_frames` decides that after
+  the decode, by a larger fraction of the typical motion on sweeps, which the median of a stretch with
+  still frames in it does not exceed).
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ __all__ = ["KeepFrames", "KeepPass"]
 
 SLIDE_REACH_S = 1.0
 """A frame up to 1 s after the image last slid may still be on the sweep (the probe slowing, stopping)."""
-REPEAT_GUESS = 0.05
-"""Half the fraction of the median motion below which the decode calls a frame a repeat."""
+REPEAT_GUESS = 0.1
+"""Half the fraction of the typical motion below which ingest calls a frame a repeat."""
 MEDIAN_EVERY = 64
 MEDIAN_OF = 4096
 """The median motion so far is that of the last 4096 frames, taken again every 64 (none before 64)."""

@@ -20,7 +20,7 @@ from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
 from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
-from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames
+from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames, repeated_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
 from sacrum_data.ingest.grid import place_frames, select_bin_frames
@@ -99,14 +99,15 @@ def ingest_subject(
         method=sync.method.value,
     )
     placement = place_frames(layout, sync.frame_time_ns, position, valid, config.cols)
+    repeated = repeated_frames(decoded.motion, scale_from=valid & (placement.row >= 0))
     try:
         selection = select_bin_frames(
             layout,
             placement,
-            valid & ~decoded.duplicate,
+            valid & ~repeated,
             settings.grid_config(),
             inputs.subject_id,
-            repeats=valid & decoded.duplicate,
+            repeats=valid & repeated,
         )
     except GridError as error:
         raise GridError(f"'{inputs.frames}': {error}") from error

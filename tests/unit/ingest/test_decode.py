@@ -15,7 +15,14 @@ from sacrum_data.errors import RecordingError
 from sacrum_data.ingest import decode
 from sacrum_data.ingest.area_samples import area_sampler
 from sacrum_data.ingest.crop import crop_and_resize
-from sacrum_data.ingest.decode import BLOCK_FRAMES, MOTION_STRIDE, FrameImages, decode_again, decode_frames
+from sacrum_data.ingest.decode import (
+    BLOCK_FRAMES,
+    MOTION_STRIDE,
+    FrameImages,
+    decode_again,
+    decode_frames,
+    repeated_frames,
+)
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
 from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.session import SessionSettings
@@ -214,6 +221,27 @@ def test_a_lossy_video_gives_the_same_region_and_repeats(recording: Recording) -
     assert np.flatnonzero(decoded.duplicate).tolist() == list(REPEATS)
     assert decoded.motion[list(REPEATS)].max() < 1.0
     np.testing.assert_array_equal(decoded.pts_ns, np.arange(N_FRAMES) * FRAME_NS)
+
+
+def test_repeats_are_told_by_the_motion_on_sweeps_not_by_the_still_frames_between_them() -> None:
+    # A recording still 4 frames in 5 (the probe in the air, pauses: motion near 0), and on
+    # its sweeps shows each scanner frame 1.5 times: repeats re-encoded (motion up to about 1.3 gray
+    # levels) among fresh frames (5-12), as on the `paper` cohort's H.264 videos.
+    rng = np.random.default_rng(7)
+    n = 6000
+    on_sweep = np.zeros(n, dtype=bool)
+    for start in range(200, n - 400, 1500):
+        on_sweep[start : start + 300] = True
+    repeat = on_sweep & (np.arange(n) % 3 == 0)
+    motion = rng.uniform(0.0, 0.02, n)
+    motion[on_sweep] = rng.uniform(5.0, 12.0, int(on_sweep.sum()))
+    motion[repeat] = rng.uniform(0.2, 1.3, int(repeat.sum()))
+    motion[0] = 0.0
+    np.testing.assert_array_equal(repeated_frames(motion, scale_from=on_sweep)[on_sweep], repeat[on_sweep])
+    # By every frame's scale the still frames set it, and the re-encoded repeats pass for fresh frames.
+    by_all = repeated_frames(motion)
+    assert by_all[repeat].mean() < 0.1
+    assert not repeated_frames(np.zeros(5))[0]  # the first frame repeats nothing
 
 
 def test_session_crop_is_taken_as_given(recording: Recording) -> None:
