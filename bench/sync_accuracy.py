@@ -51,7 +51,6 @@ class Motion:
     pts_ns: npt.NDArray[np.int64]
     motion: npt.NDArray[np.float64]
     shift_px: npt.NDArray[np.float64]
-    duplicate: npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -83,10 +82,9 @@ def read_motion(inputs: SubjectInputs, config: IngestConfig, cache: Path) -> Mot
             pts_ns=decoded.pts_ns,
             motion=decoded.motion,
             shift_px=decoded.shift_px,
-            duplicate=decoded.duplicate,
         )
     with np.load(path) as saved:
-        return Motion(saved["pts_ns"], saved["motion"], saved["shift_px"], saved["duplicate"])
+        return Motion(saved["pts_ns"], saved["motion"], saved["shift_px"])
 
 
 def measure(folder: Path, truth_root: Path, cache: Path) -> Accuracy:

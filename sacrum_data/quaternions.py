@@ -1,9 +1,9 @@
 """Unit quaternions (x, y, z, w, scalar last, as ROS and PLUS write them), in numpy alone.
 
 What ingest needs of rotations: normalise, compose, rotate vectors, interpolate, read matrices. scipy's
-`Rotation` / `Slerp` does all of it, but importing `scipy.spatial` costs an ingest process about
-0.6 s of its start (qhull, kd-trees, sparse and linalg come with it), a fifth of what ingest of one
-subject may spend beyond decoding its video (docs/benchmarks.md, issue 15's speed). The functions
+`Rotation` / `Slerp` does all of it, but importing `scipy.spatial` cost an ingest process 0.26 s of its
+0.93-1.08 s of imports (warm; qhull, kd-trees, sparse and linalg come with it; docs/benchmarks.md,
+issue 15's speed). The functions
 follow scipy's conventions value for value (Hamilton products, `p * q` applies `q` first, SLERP along
 the shorter arc from the earlier key), so the two agree to rounding; `tests/unit/test_quaternions.py`
 holds them side by side. The synthesiser and the legacy tables keep scipy: no ingest runs them.

@@ -93,10 +93,8 @@ class DecodedFrames:
     images: FrameImages
     """(H, W) frames at the stored size: those kept (`decode_frames`' `keep`), by frame index."""
     motion: npt.NDArray[np.float64]
-    """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first."""
-    duplicate: npt.NDArray[np.bool_]
-    """The frame repeats the previous one (a grabber or a scanner slower than it showed it twice), by the
-    scale of every frame's motion; ingest decides again by the frames on sweeps (`repeated_frames`)."""
+    """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first.
+    Which frames repeat the one before is `repeated_frames` of it."""
     shift_px: npt.NDArray[np.float64]
     """In-plane shift from the previous frame along the probe's axis, in pixels of the shrunk copy
     (phase correlation; only measured when asked for, else zeros)."""
@@ -138,7 +136,7 @@ def decode_frames(
         except _SampleMismatchError as mismatch:
             logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
             pts, indices, moves, shifts, images = decode(None, keep, progress)
-    return DecodedFrames(pts, images, moves, repeated_frames(moves), shifts, box, detected, screen, indices)
+    return DecodedFrames(pts, images, moves, shifts, box, detected, screen, indices)
 
 
 def repeated_frames(motion: Float64Array, scale_from: BoolArray | None = None) -> BoolArray:

@@ -124,7 +124,7 @@ def test_only_the_kept_frames_images_are_made_and_nothing_else_changes(recording
     some = decode_frames(
         inputs, size_hw, measure_shift=True, keep=KeepFrames(candidates=on_sweeps, skip_repeats=False)
     )
-    for field in ("pts_ns", "motion", "duplicate", "shift_px", "source_index"):
+    for field in ("pts_ns", "motion", "shift_px", "source_index"):
         np.testing.assert_array_equal(getattr(some, field), getattr(every, field))
     assert len(some.images) == N_FRAMES
     np.testing.assert_array_equal(some.images.holds(np.arange(N_FRAMES)), on_sweeps)
@@ -208,7 +208,7 @@ def test_still_frames_have_no_motion_and_are_flagged_as_repeats(recording: Recor
     np.testing.assert_array_equal(decoded.motion[repeats], 0.0)
     # Fresh uniform speckle differs by about a third of the gray range; area averaging halves that.
     assert decoded.motion[1:][~repeats[1:]].min() > 20.0
-    assert np.flatnonzero(decoded.duplicate).tolist() == list(REPEATS)
+    assert np.flatnonzero(repeated_frames(decoded.motion)).tolist() == list(REPEATS)
     np.testing.assert_array_equal(decoded.shift_px, np.zeros(N_FRAMES))
 
 
@@ -218,7 +218,7 @@ def test_a_lossy_video_gives_the_same_region_and_repeats(recording: Recording) -
     # Compression rings next to the image and its frame line: a pixel or two of slack.
     assert np.abs(found - np.array(BOX.as_list())).max() <= 4
     assert decoded.crop_detected
-    assert np.flatnonzero(decoded.duplicate).tolist() == list(REPEATS)
+    assert np.flatnonzero(repeated_frames(decoded.motion)).tolist() == list(REPEATS)
     assert decoded.motion[list(REPEATS)].max() < 1.0
     np.testing.assert_array_equal(decoded.pts_ns, np.arange(N_FRAMES) * FRAME_NS)
 
@@ -293,4 +293,4 @@ def test_png_frames_are_timed_by_their_table(tmp_path: Path) -> None:
     decoded = decode_frames(inputs, (50, 48))
     np.testing.assert_array_equal(decoded.pts_ns, stamps)
     assert (decoded.crop, decoded.crop_detected) == (BOX, True)
-    assert np.flatnonzero(decoded.duplicate).tolist() == [10, 11]
+    assert np.flatnonzero(repeated_frames(decoded.motion)).tolist() == [10, 11]
