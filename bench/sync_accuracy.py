@@ -32,11 +32,12 @@ import numpy.typing as npt
 import pandas as pd
 
 from sacrum_data.ingest.clock import SyncConfig, SyncResult, sync_from_motion
-from sacrum_data.ingest.decode import decode_frames, repeated_frames
+from sacrum_data.ingest.decode import decode_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import interpolate_poses
 from sacrum_data.ingest.grid import GridConfig, place_frames, select_bin_frames
 from sacrum_data.ingest.probe_track import read_probe_track
+from sacrum_data.ingest.repeats import repeated_frames
 from sacrum_data.ingest.settings import IngestConfig, resolve
 from sacrum_data.ingest.sweeps import SweepLayout, find_sweeps
 from sacrum_data.records import PoseTrack

@@ -37,12 +37,6 @@ CROP_SAMPLES = 96
 """Frames sampled across the recording to find the ultrasound region."""
 MOTION_STRIDE = 4
 """Image motion is measured on every 4th pixel of every 4th row: cheap, and enough for speckle."""
-DUPLICATE_FRACTION = 0.2
-"""A frame whose motion is below this fraction of the typical motion repeats the one before. On the
-`paper` cohort's H.264 videos a repeat, re-encoded, still differs by up to 0.14 of the typical motion on
-sweeps, a fresh frame on a sweep by 0.25 of it or more in 99 of 100 (docs/benchmarks.md, session 12)."""
-REPEAT_SCALE_PERCENTILE = 75
-"""The typical motion is the 75th percentile: repeats and still frames up to 3 in 4 do not set it."""
 CHECKED_FRAMES = 4
 """The first frames are resized whole and their samples compared with the sampler's before it is used;
 every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
@@ -94,7 +88,7 @@ class DecodedFrames:
     """(H, W) frames at the stored size: those kept (`decode_frames`' `keep`), by frame index."""
     motion: npt.NDArray[np.float64]
     """Mean absolute change from the previous frame (gray levels, on a shrunk copy); 0 for the first.
-    Which frames repeat the one before is `repeated_frames` of it."""
+    Which frames repeat the one before is `repeats.repeated_frames` of it."""
     shift_px: npt.NDArray[np.float64]
     """In-plane shift from the previous frame along the probe's axis, in pixels of the shrunk copy
     (phase correlation; only measured when asked for, else zeros)."""
@@ -137,23 +131,6 @@ def decode_frames(
             logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
             pts, indices, moves, shifts, images = decode(None, keep, progress)
     return DecodedFrames(pts, images, moves, shifts, box, detected, screen, indices)
-
-
-def repeated_frames(motion: Float64Array, scale_from: BoolArray | None = None) -> BoolArray:
-    """(N,) which frames repeat the one before: motion at most `DUPLICATE_FRACTION` of the typical motion
-    (`REPEAT_SCALE_PERCENTILE`) of the frames `scale_from` (None: every frame).
-
-    Ingest takes the scale from the frames on sweeps, where the image slides: over a whole recording the
-    still frames between sweeps (probe in the air, pauses) can be most of it, and their scale lets
-    re-encoded repeats pass for fresh frames (on the `paper` cohort of seed 0, 1,266 of 28,050 stored
-    frames were repeats by the whole recording's median).
-    """
-    among = np.ones(len(motion), dtype=bool) if scale_from is None else np.array(scale_from, dtype=bool)
-    among[:1] = False  # the first frame's motion is 0 by definition
-    scale = float(np.percentile(motion[among], REPEAT_SCALE_PERCENTILE)) if among.any() else 0.0
-    repeated: BoolArray = motion <= DUPLICATE_FRACTION * scale
-    repeated[:1] = False
-    return repeated
 
 
 def decode_again(

@@ -13,10 +13,12 @@ from sacrum_data.records import BoolArray, Float64Array, Int64Array
 
 __all__ = [
     "REACH_SEGMENTS",
+    "BinOrder",
     "BinSelection",
     "FramePlacement",
     "GridConfig",
     "Sampling",
+    "bin_order",
     "place_frames",
     "select_bin_frames",
 ]
@@ -148,6 +150,44 @@ def select_bin_frames(
     if takeable is not None:
         repeated |= takeable[frame].any(axis=2)
     return BinSelection(frame, distance, n_candidates, repeated, center, n_outside, outside_mm)
+
+
+@dataclass(frozen=True)
+class BinOrder:
+    """Every bin's frames in the order its choice takes them, nearest its centre first: its own frames,
+    then those of its sweep within reach past its edges; (E,) entries, a frame in up to 3 bins."""
+
+    frame: Int64Array
+    bin: Int64Array
+    """Row-major bin number, row * cols + col."""
+    rank: Int64Array
+    """Position in its bin's order, from 0."""
+
+
+def bin_order(layout: SweepLayout, placement: FramePlacement, valid: BoolArray, cols: int) -> BinOrder:
+    """The order in which `select_bin_frames` (nearest sampling) takes each bin's frames among `valid`
+    ones when every frame is distinct; skipping the repeats, a bin takes the first k distinct of it."""
+    frames: list[Int64Array] = []
+    bins: list[Int64Array] = []
+    ranks: list[Int64Array] = []
+    for sweep in layout.sweeps:
+        r, seg = sweep.row, sweep.length_mm / cols
+        on_row = np.flatnonzero((placement.row == r) & valid)
+        for c in range(cols):
+            centre = (c + 0.5) * seg
+            reach = _within_reach(placement, on_row, c, seg)
+            own = placement.col[reach] == c
+            order = np.concatenate(
+                [
+                    f[np.argsort(np.abs(placement.arc_mm[f] - centre), kind="stable")]
+                    for f in (reach[own], reach[~own])
+                ]
+            )
+            frames.append(order)
+            bins.append(np.full(len(order), r * cols + c, dtype=np.int64))
+            ranks.append(np.arange(len(order), dtype=np.int64))
+    empty = np.empty(0, dtype=np.int64)
+    return BinOrder(*(np.concatenate(a) if a else empty for a in (frames, bins, ranks)))
 
 
 def _pool(

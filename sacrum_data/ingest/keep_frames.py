@@ -5,37 +5,46 @@ in eight of a recording. Only kept frames are resized whole and held (`decode.de
 most of what ingest costs beyond the decode and most of its memory. A guess here never changes a result:
 ingest checks that every frame it chose was kept, and otherwise decodes again up to the last one missing.
 
-- With frame times known before decoding (a timestamps sidecar), the frames the bins would take are
-  known too, but for repeats: the caller gives each bin's nearest frames, twice as many as it takes
-  (`candidates`, `pipeline.KEEP_MARGIN`).
+- With frame times known before decoding (a timestamps sidecar), the order in which each bin takes its
+  frames is known too (`grid.bin_order`), but for repeats: a frame is kept while it lies among its bin's
+  first `margin` frames (`pipeline.KEEP_MARGIN` times the frames a bin takes) not counting the repeats
+  nearer the centre: those met so far (a probe landing at a sweep's start shows the same dark image
+  frame after frame), and, of the nearer frames still to come, the share of repeats among the last
+  frames on sweeps (a grabber that shows every other frame twice).
 - With a clock still to be estimated from image motion, a frame is kept while the image slides, or slid
   within `SLIDE_REACH_S` before it: on a sweep the image slides with the probe; pausing, in the air or
   moving between sweeps it stands or changes without sliding. A sweep's first frames, before the slide
   shows, lie far from any bin's centre.
-- Either way a frame that barely changed from the one before (below `REPEAT_GUESS` of the median
-  motion so far) is taken for a repeat, which no bin takes (`decode.repeated_frames` decides that after
-  the decode, by a larger fraction of the typical motion on sweeps, which the median of a stretch with
-  still frames in it does not exceed).
+- Either way a frame whose motion is below `REPEAT_GUESS` of the typical motion so far (that of the
+  frames on sweeps, or while the image slides) is taken for a repeat and not kept: half the fraction
+  `repeats.repeated_frames` calls a repeat after the decode, by the whole recording's scale.
 """
 
 from __future__ import annotations
 
+import bisect
+from collections import defaultdict, deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from sacrum_data.ingest.clock.bursts import MOVING_PX
+from sacrum_data.ingest.grid import BinOrder
+from sacrum_data.ingest.repeats import DUPLICATE_FRACTION, typical_motion
 from sacrum_data.records import BoolArray
 
 __all__ = ["KeepFrames", "KeepPass"]
 
 SLIDE_REACH_S = 1.0
 """A frame up to 1 s after the image last slid may still be on the sweep (the probe slowing, stopping)."""
-REPEAT_GUESS = 0.1
-"""Half the fraction of the typical motion below which ingest calls a frame a repeat."""
-MEDIAN_EVERY = 64
-MEDIAN_OF = 4096
-"""The median motion so far is that of the last 4096 frames, taken again every 64 (none before 64)."""
+REPEAT_GUESS = DUPLICATE_FRACTION / 2
+"""The fraction of the typical motion so far below which the decode takes a frame for a repeat."""
+REPEAT_RATE_OF = 256
+"""The share of repeats to come is that among the last 256 frames on sweeps."""
+SCALE_EVERY = 64
+SCALE_OF = 4096
+"""The typical motion so far is that of the last 4096 frames on sweeps, taken again every 64 of them
+(no guess before the first 64)."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +54,13 @@ class KeepFrames:
     candidates: BoolArray | None = None
     """(N,) the only frames that may be kept (those on sweeps by times known before decoding, or those
     chosen already); a frame past its end is not kept."""
+    order: BinOrder | None = None
+    """Each bin's frames by times known before decoding, in the order it takes them: keep those within
+    `margin` of the front of their bin, past the repeats before them."""
+    margin: int = 0
+    on_sweeps: BoolArray | None = None
+    """(N,) the frames on sweeps by times known before decoding, whose motion sets the typical motion;
+    None: those while the image slides (`near_slide`), else every frame."""
     near_slide: bool = False
     """Keep frames while the image slides (needs the in-plane shifts measured)."""
     skip_repeats: bool = True
@@ -55,13 +71,25 @@ class KeepFrames:
 
 
 class KeepPass:
-    """One decode pass's decisions: remembers the motion so far and when the image last slid."""
+    """One decode pass's decisions: remembers the motion so far, when the image last slid and the repeats
+    met in each bin's order."""
 
     def __init__(self, rule: KeepFrames) -> None:
         self._rule = rule
         self._motion: list[float] = []
-        self._median: float | None = None
+        self._scale: float | None = None
         self._slid_ns: int | None = None
+        self._entries: dict[int, list[tuple[int, int]]] = defaultdict(list)
+        """Frame -> its (bin, rank) in `rule.order`."""
+        self._repeat_ranks: dict[int, list[int]] = defaultdict(list)
+        """Bin -> the ranks of the frames taken for repeats so far, sorted."""
+        self._seen_ranks: dict[int, list[int]] = defaultdict(list)
+        """Bin -> the ranks of the frames decoded so far, sorted."""
+        self._recent: deque[bool] = deque(maxlen=REPEAT_RATE_OF)
+        """Whether each of the last frames on sweeps was taken for a repeat."""
+        if rule.order is not None:
+            for frame, b, rank in zip(rule.order.frame, rule.order.bin, rule.order.rank, strict=True):
+                self._entries[int(frame)].append((int(b), int(rank)))
 
     def likely(self, index: int, pts_ns: int) -> bool:
         """Whether frame `index` may be kept, told before its motion is known (such a frame is resized
@@ -72,18 +100,38 @@ class KeepPass:
     def __call__(self, index: int, pts_ns: int, motion: float, shift_px: float) -> bool:
         """Whether frame `index` (the frames come in order, each once) is kept."""
         rule = self._rule
-        if index:  # the first frame's motion is 0 by definition
-            self._motion.append(motion)
-        if index and index % MEDIAN_EVERY == 0:
-            self._median = float(np.median(self._motion[-MEDIAN_OF:]))
         if abs(shift_px) > MOVING_PX:
             self._slid_ns = pts_ns
-        if rule.skip_repeats and self._median is not None and motion <= REPEAT_GUESS * self._median:
-            return False
-        return self._candidate(index) and (not rule.near_slide or self._slid_within(pts_ns))
+        repeat = rule.skip_repeats and self._scale is not None and motion <= REPEAT_GUESS * self._scale
+        if index and self._sets_scale(index, pts_ns):  # the first frame's motion is 0 by definition
+            self._motion.append(motion)
+            if len(self._motion) % SCALE_EVERY == 0:
+                self._scale = typical_motion(np.asarray(self._motion[-SCALE_OF:]))
+            self._recent.append(repeat)
+        keep = not repeat and self._candidate(index) and (not rule.near_slide or self._slid_within(pts_ns))
+        for b, rank in self._entries.get(index, ()):
+            bisect.insort(self._seen_ranks[b], rank)
+            if repeat:
+                bisect.insort(self._repeat_ranks[b], rank)
+        return keep
+
+    def _sets_scale(self, index: int, pts_ns: int) -> bool:
+        on_sweeps = self._rule.on_sweeps
+        if on_sweeps is not None:
+            return index < len(on_sweeps) and bool(on_sweeps[index])
+        return not self._rule.near_slide or self._slid_within(pts_ns)
 
     def _candidate(self, index: int) -> bool:
-        candidates = self._rule.candidates
+        rule = self._rule
+        if rule.order is not None:
+            rate = sum(self._recent) / len(self._recent) if self._recent else 0.0
+            for b, rank in self._entries.get(index, ()):
+                repeats_met = bisect.bisect_left(self._repeat_ranks.get(b, []), rank)
+                to_come = rank - bisect.bisect_left(self._seen_ranks.get(b, []), rank)
+                if rank < rule.margin + repeats_met + rate * to_come:
+                    return True
+            return False
+        candidates = rule.candidates
         return candidates is None or (index < len(candidates) and bool(candidates[index]))
 
     def _slid_within(self, pts_ns: int) -> bool:

@@ -20,12 +20,13 @@ from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
 from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
-from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames, repeated_frames
+from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames
 from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
-from sacrum_data.ingest.grid import place_frames, select_bin_frames
+from sacrum_data.ingest.grid import bin_order, place_frames, select_bin_frames
 from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.probe_track import find_layout, read_probe_track
+from sacrum_data.ingest.repeats import repeated_frames
 from sacrum_data.ingest.report import (
     IngestResult,
     StagedOutcome,
@@ -43,8 +44,9 @@ from sacrum_data.sources.frame_tables import read_frame_timestamps
 logger = logging.getLogger(__name__)
 
 KEEP_MARGIN = 2
-"""With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames:
-the bins choose among the distinct ones, known only after the decode (a miss is decoded again)."""
+"""With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames
+past those it takes for repeats: the bins choose among the distinct ones, known only after the decode
+(a miss is decoded again)."""
 
 __all__ = [
     "IngestConfig",
@@ -152,9 +154,9 @@ def _keep_rule(
     estimated: bool,
 ) -> KeepFrames | None:
     """Which frames' images the decode keeps (`keep_frames`): with frame times known before decoding,
-    those the bins would take if no frame repeated, twice over (`KEEP_MARGIN`: the nearest frames, so
-    that the bins' own choice among the distinct ones still finds them kept); with a clock to estimate,
-    those near where the image slides; else all."""
+    each bin's nearest frames, twice as many as it takes (`KEEP_MARGIN`) past those taken for repeats,
+    so that the bins' own choice among the distinct ones, known only after the decode, finds them kept;
+    with a clock to estimate, those near where the image slides; else all."""
     if known_ns is None:
         return KeepFrames(near_slide=True) if estimated else None
     config = settings.config
@@ -163,15 +165,9 @@ def _keep_rule(
     on_sweeps: BoolArray = placement.row >= 0
     grid = settings.grid_config()
     if grid.sampling is not Sampling.NEAREST:
-        return KeepFrames(candidates=on_sweeps)
-    wide = replace(grid, frames_per_bin=KEEP_MARGIN * grid.frames_per_bin, allow_repeat=True)
-    try:
-        chosen = select_bin_frames(layout, placement, valid, wide, "").frame
-    except GridError:  # an empty bin: the error comes from the real selection, after the decode
-        return KeepFrames(candidates=on_sweeps)
-    candidates = np.zeros(len(known_ns), dtype=bool)
-    candidates[np.unique(chosen)] = True
-    return KeepFrames(candidates=candidates)
+        return KeepFrames(candidates=on_sweeps, on_sweeps=on_sweeps)
+    order = bin_order(layout, placement, valid, config.cols)
+    return KeepFrames(order=order, margin=KEEP_MARGIN * grid.frames_per_bin, on_sweeps=on_sweeps)
 
 
 def _with_chosen_images(

@@ -21,10 +21,10 @@ from sacrum_data.ingest.decode import (
     FrameImages,
     decode_again,
     decode_frames,
-    repeated_frames,
 )
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
 from sacrum_data.ingest.keep_frames import KeepFrames
+from sacrum_data.ingest.repeats import repeated_frames
 from sacrum_data.ingest.session import SessionSettings
 from sacrum_data.records import CropBox
 from sacrum_data.synth.video_writer import GrabberVideoWriter, VideoCodec

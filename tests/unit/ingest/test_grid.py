@@ -17,6 +17,7 @@ from sacrum_data.ingest.grid import (
     FramePlacement,
     GridConfig,
     Sampling,
+    bin_order,
     place_frames,
     select_bin_frames,
 )
@@ -437,6 +438,30 @@ def test_chosen_frames_lie_within_reach_and_the_flags_count_them(arcs: list[floa
         assert selection.repeated[0, c] == (len(set(chosen.tolist())) < 5)
         if strict or selection.n_candidates[0, c] >= 5:
             assert not outside.any()
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    arcs=st.lists(
+        st.floats(0.0, 29.99).filter(lambda a: abs(a / 5.0 - round(a / 5.0)) > 1e-6), min_size=1, max_size=40
+    )
+)
+def test_each_bins_order_begins_with_the_frames_it_takes(arcs: list[float]) -> None:
+    # The decode keeps the front of each bin's order (keep_frames); with every frame distinct, the
+    # front k of it are the k the bin takes, its own frames or, short of them, the nearest within reach.
+    layout = straight_layout()
+    placement = frames_at(layout, [(0, a) for a in arcs])
+    n = len(arcs)
+    order = bin_order(layout, placement, np.ones(n, bool), 3)
+    config = GridConfig(3, allow_repeat=True)
+    try:
+        selection = select_bin_frames(layout, placement, np.ones(n, bool), config, "S01")
+    except GridError:
+        return  # a bin with no frame within reach
+    for c in range(3):
+        in_bin = order.bin == c
+        assert order.rank[in_bin].tolist() == list(range(np.count_nonzero(in_bin)))
+        assert set(order.frame[in_bin][:5].tolist()) == set(selection.frame[0, c].tolist())
 
 
 def test_defaults_are_the_authors_grid() -> None:

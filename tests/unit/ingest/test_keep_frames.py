@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sacrum_data.ingest.keep_frames import MEDIAN_EVERY, SLIDE_REACH_S, KeepFrames
+from sacrum_data.ingest.grid import BinOrder
+from sacrum_data.ingest.keep_frames import SCALE_EVERY, SLIDE_REACH_S, KeepFrames
 
 PERIOD_NS = 33_333_333
 
@@ -27,14 +28,42 @@ def test_frames_on_sweeps_are_kept_and_none_past_the_known_ones() -> None:
     assert not kept[100:].any()
 
 
-def test_frames_that_barely_change_are_taken_for_repeats_once_the_median_is_known() -> None:
+def test_frames_that_barely_change_are_taken_for_repeats_once_the_typical_motion_is_known() -> None:
     motion = np.full(300, 5.0)
-    motion[[10, 70, 71, 200]] = 0.1  # 2 % of the median: repeats
+    motion[[10, 70, 71, 200]] = 0.1  # 2 % of the typical motion: repeats
     motion[150] = 1.0  # 20 %: a slow frame, not a repeat
     kept = decisions(KeepFrames(), motion, np.zeros(300))
-    assert np.flatnonzero(~kept).tolist() == [70, 71, 200]  # frame 10 comes before the first median
+    assert np.flatnonzero(~kept).tolist() == [70, 71, 200]  # frame 10 comes before the first scale
     assert decisions(KeepFrames(skip_repeats=False), motion, np.zeros(300)).all()
-    assert MEDIAN_EVERY <= 70
+    assert SCALE_EVERY <= 70
+
+
+def test_the_typical_motion_is_that_of_the_frames_on_sweeps_not_of_the_still_frames_between() -> None:
+    # 4 frames in 5 stand still between sweeps (probe in the air): by all frames the typical motion is
+    # theirs and a dark, barely changing frame on a sweep (0.3 of 5.0) passes for fresh.
+    n = 1000
+    on_sweeps = np.zeros(n, dtype=bool)
+    on_sweeps[400:600] = True
+    motion = np.where(on_sweeps, 5.0, 0.05)
+    motion[[550, 551]] = 0.3
+    by_sweeps = decisions(KeepFrames(on_sweeps=on_sweeps), motion, np.zeros(n))
+    assert not by_sweeps[[550, 551]].any()
+    assert by_sweeps[on_sweeps].sum() == 198
+    assert decisions(KeepFrames(), motion, np.zeros(n))[[550, 551]].all()
+
+
+def test_a_bin_whose_nearest_frames_repeat_keeps_as_many_fresh_ones_beyond() -> None:
+    # One bin's frames 100..129 in the order the bin takes them: nearest its centre (frame 112) first.
+    frames = 100 + np.argsort(np.abs(np.arange(30) - 12.0), kind="stable")
+    order = BinOrder(frames, np.zeros(30, dtype=np.int64), np.arange(30, dtype=np.int64))
+    on_sweeps = np.ones(200, dtype=bool)  # the typical motion is known from frame 64 on
+    motion = np.full(200, 5.0)
+    motion[100:114] = 0.01  # the probe landing on the sweep: its first frames show nothing new
+    rule = KeepFrames(order=order, margin=4, on_sweeps=on_sweeps)
+    assert np.flatnonzero(decisions(rule, motion, np.zeros(200))).tolist() == [114, 115, 116, 117]
+    # With no repeats, the 4 nearest its centre; the repeats count only once met (these come first).
+    fresh = decisions(rule, np.full(200, 5.0), np.zeros(200))
+    assert np.flatnonzero(fresh).tolist() == [110, 111, 112, 113]
 
 
 def test_with_an_estimated_clock_frames_are_kept_while_the_image_slides_and_a_second_after() -> None:
