@@ -79,6 +79,8 @@ class KeepPass:
         self._motion: list[float] = []
         self._scale: float | None = None
         self._slid_ns: int | None = None
+        self._last_repeat = False
+        """Whether the frame before was taken for a repeat: repeats come in runs (a probe in the air)."""
         self._entries: dict[int, list[tuple[int, int]]] = defaultdict(list)
         """Frame -> its (bin, rank) in `rule.order`."""
         self._repeat_ranks: dict[int, list[int]] = defaultdict(list)
@@ -94,7 +96,9 @@ class KeepPass:
     def likely(self, index: int, pts_ns: int) -> bool:
         """Whether frame `index` may be kept, told before its motion is known (such a frame is resized
         whole at once; one that is not is only sampled, and resized afterwards if it is kept all the same:
-        the first frame of a slide)."""
+        the first frame of a slide, or the first after a run of repeats)."""
+        if self._last_repeat:
+            return False
         return self._candidate(index) and (not self._rule.near_slide or self._slid_within(pts_ns))
 
     def __call__(self, index: int, pts_ns: int, motion: float, shift_px: float) -> bool:
@@ -108,6 +112,7 @@ class KeepPass:
             if len(self._motion) % SCALE_EVERY == 0:
                 self._scale = typical_motion(np.asarray(self._motion[-SCALE_OF:]))
             self._recent.append(repeat)
+        self._last_repeat = repeat
         keep = not repeat and self._candidate(index) and (not rule.near_slide or self._slid_within(pts_ns))
         for b, rank in self._entries.get(index, ()):
             bisect.insort(self._seen_ranks[b], rank)

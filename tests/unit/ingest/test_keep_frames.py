@@ -85,3 +85,15 @@ def test_likely_is_told_before_the_frames_motion_and_never_misses_a_candidate() 
     # The first frame of a slide is not likely (nothing slid before it) but kept once its shift is known.
     assert sliding(0, 0, 5.0, 1.0)
     assert sliding.likely(1, PERIOD_NS)
+
+
+def test_after_a_repeat_the_next_frame_is_not_likely_but_kept_once_its_motion_says_it_is_fresh() -> None:
+    keeps = KeepFrames().start()
+    for i in range(SCALE_EVERY + 1):  # the typical motion: 5.0
+        assert keeps(i, i * PERIOD_NS, 5.0, 0.0)
+    n = SCALE_EVERY + 1
+    assert keeps.likely(n, n * PERIOD_NS)
+    assert not keeps(n, n * PERIOD_NS, 0.01, 0.0)  # a repeat: repeats come in runs
+    assert not keeps.likely(n + 1, (n + 1) * PERIOD_NS)  # so it is only sampled ...
+    assert keeps(n + 1, (n + 1) * PERIOD_NS, 5.0, 0.0)  # ... and kept all the same
+    assert keeps.likely(n + 2, (n + 2) * PERIOD_NS)
