@@ -100,6 +100,27 @@ class DecodedFrames:
     decoded, so the indices skip them); None: 0..N-1."""
 
 
+@dataclass(frozen=True)
+class FrameRegion:
+    """Where the ultrasound image lies in a source's frames."""
+
+    box: CropBox
+    detected: bool
+    """Found from the frames (else session.yaml's box, or a PLUS sequence's whole frame)."""
+    screen_hw: tuple[int, int]
+
+
+def find_region(inputs: SubjectInputs) -> FrameRegion:
+    """The ultrasound region: session.yaml's box, else detected from frames sampled across the source
+    (a PLUS sequence's frames are the scanner's image itself: the whole frame).
+
+    Raises:
+        RecordingError: the source cannot be read, holds no frames, or has no detectable region.
+    """
+    _expected_count(inputs)  # opens the source first: a truncated video says so here
+    return FrameRegion(*_crop_box(inputs))
+
+
 def decode_frames(
     inputs: SubjectInputs,
     size_hw: tuple[int, int],
@@ -108,8 +129,9 @@ def decode_frames(
     measure_shift: bool = False,
     pose_transform: str | None = None,
     keep: KeepFrames | None = None,
+    region: FrameRegion | None = None,
 ) -> DecodedFrames:
-    """Find the ultrasound region (or take session.yaml's), then decode every frame once.
+    """Find the ultrasound region (`find_region`, unless given), then decode every frame once.
 
     A PLUS sequence's frames are whole (no screen around them) unless session.yaml gives a crop; only
     those whose image and pose transform (`pose_transform`, else session.yaml's, else the one that
@@ -120,7 +142,8 @@ def decode_frames(
         RecordingError: the source cannot be read, holds no frames, or has no detectable region.
     """
     total = _expected_count(inputs)  # opens the source first: a truncated video says so here
-    box, detected, screen = _crop_box(inputs)
+    found = region or find_region(inputs)
+    box = found.box
     sampler = area_sampler((box.h, box.w), size_hw, MOTION_STRIDE)
     named = pose_transform or inputs.session.pose_transform
     decode = _Pass(inputs, box, size_hw, measure_shift, named, total)
@@ -130,7 +153,7 @@ def decode_frames(
         except _SampleMismatchError as mismatch:
             logger.warning("%s; resizing every frame of '%s' instead.", mismatch, inputs.frames)
             pts, indices, moves, shifts, images = decode(None, keep, progress)
-    return DecodedFrames(pts, images, moves, shifts, box, detected, screen, indices)
+    return DecodedFrames(pts, images, moves, shifts, box, found.detected, found.screen_hw, indices)
 
 
 def decode_again(

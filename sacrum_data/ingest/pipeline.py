@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -20,8 +22,8 @@ from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
 from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
-from sacrum_data.ingest.decode import DecodedFrames, decode_again, decode_frames
-from sacrum_data.ingest.discover import SubjectInputs, discover_subject, find_subject_folders
+from sacrum_data.ingest.decode import DecodedFrames, FrameRegion, decode_again, decode_frames, find_region
+from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
 from sacrum_data.ingest.grid import bin_order, place_frames, select_bin_frames
 from sacrum_data.ingest.keep_frames import KeepFrames
@@ -74,20 +76,23 @@ def ingest_subject(
     """
     inputs = discover_subject(folder)
     settings = resolve(config, inputs.session)
-    track = read_probe_track(inputs, settings)
-    layout = find_layout(inputs, track, settings)
-    # A bad sidecar is reported before the long decode, not after it.
-    stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
-    estimated = clock_is_estimated(inputs)
-    known = recorded_frame_times(inputs, settings, stamps)
-    decoded = decode_frames(
-        inputs,
-        config.frame_size_hw,
-        progress,
-        measure_shift=estimated,
-        pose_transform=settings.pose_transform,
-        keep=_keep_rule(track, layout, known, settings, estimated),
-    )
+    with _region_found_aside(inputs) as region:
+        track = read_probe_track(inputs, settings)
+        layout = find_layout(inputs, track, settings)
+        # A bad sidecar is reported before the long decode, not after it.
+        stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
+        estimated = clock_is_estimated(inputs)
+        known = recorded_frame_times(inputs, settings, stamps)
+        keep = _keep_rule(track, layout, known, settings, estimated)
+        decoded = decode_frames(
+            inputs,
+            config.frame_size_hw,
+            progress,
+            measure_shift=estimated,
+            pose_transform=settings.pose_transform,
+            keep=keep,
+            region=region(),
+        )
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = check_pose_coverage(
@@ -144,6 +149,19 @@ def ingest_subject(
         sources=sources if sources is not None else subject_sources(inputs),
     )
     return SubjectOutcome(grid, report)
+
+
+@contextmanager
+def _region_found_aside(inputs: SubjectInputs) -> Iterator[Callable[[], FrameRegion | None]]:
+    """The ultrasound region of a video, found in a thread while the poses are read (the region's
+    seeks and decoding release the GIL; about 0.3 s of a sidecar subject's ingest on 2 cores,
+    docs/benchmarks.md); within, a call gives it, or None for other sources, found by the decode."""
+    if inputs.frame_kind is not FrameSourceKind.VIDEO:
+        yield lambda: None
+        return
+    with ThreadPoolExecutor(1, thread_name_prefix="region") as pool:
+        found = pool.submit(find_region, inputs)
+        yield found.result
 
 
 def _keep_rule(
