@@ -9,6 +9,10 @@ decoded, clock, bins, the dataset written). Process start and imports count in b
 time of each, their ratio, every time measured, the ingest process's peak RSS (`wait4`'s ru_maxrss) and
 the load average around the run. `--pythonpath DIR` runs the sacrum_data found in DIR (e.g. an export of
 an older commit) for the ingest.
+
+Both run as an installed package does, with its bytecode cached: PYTHONDONTWRITEBYTECODE is dropped and the
+ingest's modules are imported once before the first timed run (where it is set, as on our VM, every
+process compiled all ~80 modules of sacrum_data again: 0.2-0.45 s of every ingest until session 13).
 """
 
 from __future__ import annotations
@@ -72,7 +76,10 @@ def main() -> None:
     env = dict(os.environ)
     if args.pythonpath is not None:
         env["PYTHONPATH"] = str(args.pythonpath.resolve())
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     video = find_video(args.subject, env)
+    warm = "import sacrum_data.cli, sacrum_data.ingest.pipeline, sacrum_data.sources.poses"
+    subprocess.run([sys.executable, "-P", "-c", warm], env=env, check=True)
     load_before = os.getloadavg()
     decode_s: list[float] = []
     ingest_s: list[float] = []
@@ -84,7 +91,7 @@ def main() -> None:
         (raw / args.subject.name).symlink_to(args.subject.resolve(), target_is_directory=True)
         ingest = [sys.executable, "-P", "-c", "from sacrum_data.cli import main; main()", "ingest"]
         for _ in range(args.repeat):
-            seconds, _, out = timed([sys.executable, "-c", DECODE_ONLY, video])
+            seconds, _, out = timed([sys.executable, "-c", DECODE_ONLY, video], env)
             decode_s.append(seconds)
             frames = int(out)
             grids = Path(work) / "grids"
