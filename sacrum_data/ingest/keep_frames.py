@@ -89,6 +89,7 @@ class KeepPass:
         """Bin -> the ranks of the frames decoded so far, sorted."""
         self._recent: deque[bool] = deque(maxlen=REPEAT_RATE_OF)
         """Whether each of the last frames on sweeps was taken for a repeat."""
+        self._recent_repeats = 0
         if rule.order is not None:
             for frame, b, rank in zip(rule.order.frame, rule.order.bin, rule.order.rank, strict=True):
                 self._entries[int(frame)].append((int(b), int(rank)))
@@ -111,7 +112,10 @@ class KeepPass:
             self._motion.append(motion)
             if len(self._motion) % SCALE_EVERY == 0:
                 self._scale = typical_motion(np.asarray(self._motion[-SCALE_OF:]))
+            if len(self._recent) == REPEAT_RATE_OF:
+                self._recent_repeats -= self._recent[0]
             self._recent.append(repeat)
+            self._recent_repeats += repeat
         self._last_repeat = repeat
         keep = not repeat and self._candidate(index) and (not rule.near_slide or self._slid_within(pts_ns))
         for b, rank in self._entries.get(index, ()):
@@ -129,7 +133,7 @@ class KeepPass:
     def _candidate(self, index: int) -> bool:
         rule = self._rule
         if rule.order is not None:
-            rate = sum(self._recent) / len(self._recent) if self._recent else 0.0
+            rate = self._recent_repeats / len(self._recent) if self._recent else 0.0
             for b, rank in self._entries.get(index, ()):
                 repeats_met = bisect.bisect_left(self._repeat_ranks.get(b, []), rank)
                 to_come = rank - bisect.bisect_left(self._seen_ranks.get(b, []), rank)

@@ -66,6 +66,21 @@ def test_a_bin_whose_nearest_frames_repeat_keeps_as_many_fresh_ones_beyond() -> 
     assert np.flatnonzero(fresh).tolist() == [110, 111, 112, 113]
 
 
+def test_where_every_other_frame_repeats_a_bin_keeps_its_near_side_fresh_frames_that_come_first() -> None:
+    # A grabber at twice the scanner's rate: every odd frame repeats. The bin (frames 300..329, centre
+    # 315) takes the 4 fresh frames nearest its centre, 312 among them, which comes before the repeats
+    # nearer the centre are met: the recent share of repeats (1 in 2) counts for them.
+    frames = 300 + np.argsort(np.abs(np.arange(30) - 15.0), kind="stable")
+    order = BinOrder(frames, np.zeros(30, dtype=np.int64), np.arange(30, dtype=np.int64))
+    rule = KeepFrames(order=order, margin=4, on_sweeps=np.ones(400, dtype=bool))
+    alternating = np.where(np.arange(400) % 2 == 1, 0.01, 5.0)
+    kept = np.flatnonzero(decisions(rule, alternating, np.zeros(400)))
+    assert {312, 314, 316, 318} <= set(kept.tolist())
+    fresh_before = alternating.copy()
+    fresh_before[:300] = 5.0  # no repeats before the bin: no share to count
+    assert 312 not in np.flatnonzero(decisions(rule, fresh_before, np.zeros(400))).tolist()
+
+
 def test_with_an_estimated_clock_frames_are_kept_while_the_image_slides_and_a_second_after() -> None:
     n = 400
     shift = np.zeros(n)
