@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from sacrum_data.dataset import Problem, validate_dataset
@@ -254,6 +254,8 @@ def test_a_mangled_manifest_is_reported_never_crashes(
         section = manifest
         for key in where[:-1]:
             section = section[key]
+        # A value equal to the one there (the fixture's grid has 3 rows) mangles nothing.
+        assume(json.dumps(section.get(where[-1]), sort_keys=True) != json.dumps(value, sort_keys=True))
         section[where[-1]] = value
         (root / "dataset.json").write_text(dump_manifest(manifest))
         assert "dataset.json" in _files(validate_dataset(root))
