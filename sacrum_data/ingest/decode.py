@@ -142,7 +142,7 @@ def decode_frames(
         RecordingError: the source cannot be read, holds no frames, or has no detectable region.
     """
     total = _expected_count(inputs)  # opens the source first: a truncated video says so here
-    found = region or find_region(inputs)
+    found = region or FrameRegion(*_crop_box(inputs))
     box = found.box
     sampler = area_sampler((box.h, box.w), size_hw, MOTION_STRIDE)
     named = pose_transform or inputs.session.pose_transform

@@ -84,15 +84,16 @@ def ingest_subject(
         estimated = clock_is_estimated(inputs)
         known = recorded_frame_times(inputs, settings, stamps)
         keep = _keep_rule(track, layout, known, settings, estimated)
-        decoded = decode_frames(
-            inputs,
-            config.frame_size_hw,
-            progress,
-            measure_shift=estimated,
-            pose_transform=settings.pose_transform,
-            keep=keep,
-            region=region(),
-        )
+        found = region()
+    decoded = decode_frames(
+        inputs,
+        config.frame_size_hw,
+        progress,
+        measure_shift=estimated,
+        pose_transform=settings.pose_transform,
+        keep=keep,
+        region=found,
+    )
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = check_pose_coverage(
