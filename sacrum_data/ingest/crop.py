@@ -75,7 +75,10 @@ class CropDetectConfig:
 
 
 def crop_and_resize(
-    gray: npt.NDArray[np.uint8], box: CropBox, size_hw: tuple[int, int] = DEFAULT_SIZE_HW
+    gray: npt.NDArray[np.uint8],
+    box: CropBox,
+    size_hw: tuple[int, int] = DEFAULT_SIZE_HW,
+    out: npt.NDArray[np.uint8] | None = None,
 ) -> npt.NDArray[np.uint8]:
     """Cut ``box`` out of a gray frame and resize it to the stored size.
 
@@ -86,9 +89,10 @@ def crop_and_resize(
         gray: A (H, W) uint8 frame.
         box: The ultrasound region; it must lie inside the frame.
         size_hw: The output (height, width).
+        out: A C-contiguous (size_hw[0], size_hw[1]) uint8 array to write the result into.
 
     Returns:
-        A C-contiguous (size_hw[0], size_hw[1]) uint8 array.
+        A C-contiguous (size_hw[0], size_hw[1]) uint8 array: `out`, when given.
 
     Raises:
         ConfigError: The box leaves the frame.
@@ -101,11 +105,18 @@ def crop_and_resize(
         raise ValueError(f"size_hw must be positive, got {size_hw}")
     check_crop_box(box, (gray.shape[0], gray.shape[1]), source="this frame")
     region = gray[box.slices]
+    if out is not None and (
+        out.shape != (out_h, out_w) or out.dtype != np.uint8 or not out.flags.c_contiguous
+    ):
+        raise ValueError(f"out must be a C-contiguous {size_hw} uint8 array, got {out.shape} {out.dtype}")
     if (box.h, box.w) == (out_h, out_w):
-        return np.ascontiguousarray(region)
+        if out is None:
+            return np.ascontiguousarray(region)
+        out[...] = region
+        return out
     shrinks = out_h <= box.h and out_w <= box.w
     interpolation = cv2.INTER_AREA if shrinks else cv2.INTER_LINEAR
-    resized = cv2.resize(region, (out_w, out_h), interpolation=interpolation)
+    resized = cv2.resize(region, (out_w, out_h), dst=out, interpolation=interpolation)
     return np.asarray(resized, dtype=np.uint8)
 
 

@@ -41,6 +41,8 @@ CHECKED_FRAMES = 4
 """The first frames are resized whole and their samples compared with the sampler's before it is used;
 every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
 BLOCK_FRAMES = 256
+PROGRESS_EVERY = 250
+"""A decode tells its progress every 250 frames."""
 
 
 class FrameImages:
@@ -70,12 +72,20 @@ class FrameImages:
         """(K,) whether each of the frames `indices` was kept."""
         return np.array([int(i) in self._slot for i in indices], dtype=bool)
 
-    def add(self, index: int, image: npt.NDArray[np.uint8]) -> None:
+    def spare(self) -> npt.NDArray[np.uint8]:
+        """The array the next image kept will lie in, to resize a frame into: `add` of it keeps it
+        without a copy; another image added, or none, overwrites it."""
         slot = len(self._slot)
-        if slot % BLOCK_FRAMES == 0:
+        if slot // BLOCK_FRAMES == len(self._blocks):
             self._blocks.append(np.empty((BLOCK_FRAMES, *self.size_hw), np.uint8))
-        self._blocks[-1][slot % BLOCK_FRAMES] = image
-        self._slot[index] = slot
+        spare: npt.NDArray[np.uint8] = self._blocks[slot // BLOCK_FRAMES][slot % BLOCK_FRAMES]
+        return spare
+
+    def add(self, index: int, image: npt.NDArray[np.uint8]) -> None:
+        target = self.spare()
+        if image.ctypes.data != target.ctypes.data:
+            target[...] = image
+        self._slot[index] = len(self._slot)
 
 
 @dataclass(frozen=True)
@@ -233,7 +243,7 @@ class _Pass:
         ):
             image = None
             if sampler is None or n < CHECKED_FRAMES or keeps is None or keeps.likely(n, frame.pts_ns):
-                image = crop_and_resize(frame.gray, whole, size_hw)
+                image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
                 sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE]
                 if n < CHECKED_FRAMES and sampler and not sampler.matches(frame.gray, image, MOTION_STRIDE):
                     sampler = None
@@ -251,14 +261,14 @@ class _Pass:
             previous = small
             if keeps is None or keeps(n, frame.pts_ns, motion[-1], shifts[-1] if shifts else 0.0):
                 if image is None:
-                    image = crop_and_resize(frame.gray, whole, size_hw)
+                    image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
                     if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
                         raise _SampleMismatchError(f"frame {n}'s sampled pixels differ from its resized ones")
                 images.add(n, image)
             indices.append(frame.index)
             pts.append(frame.pts_ns)
             images.n_frames = n + 1
-            if progress is not None and images.n_frames % 250 == 0:
+            if progress is not None and images.n_frames % PROGRESS_EVERY == 0:
                 progress(images.n_frames, max(total, images.n_frames))
         if not pts:
             raise RecordingError(f"'{self.inputs.frames}' holds no frames.")

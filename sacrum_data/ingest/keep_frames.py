@@ -41,6 +41,9 @@ REPEAT_GUESS = DUPLICATE_FRACTION / 2
 """The fraction of the typical motion so far below which the decode takes a frame for a repeat."""
 REPEAT_RATE_OF = 256
 """The share of repeats to come is that among the last 256 frames on sweeps."""
+CADENCE_OF = 8
+"""Repeats at a cadence: the last 8 gaps between repeats, none of 1 frame, the longest at most twice
+the shortest."""
 SCALE_EVERY = 64
 SCALE_OF = 4096
 """The typical motion so far is that of the last 4096 frames on sweeps, taken again every 64 of them
@@ -81,6 +84,9 @@ class KeepPass:
         self._slid_ns: int | None = None
         self._last_repeat = False
         """Whether the frame before was taken for a repeat: repeats come in runs (a probe in the air)."""
+        self._repeat_at: int | None = None
+        self._repeat_gaps: deque[int] = deque(maxlen=CADENCE_OF)
+        """The frames from each of the last repeats to the next."""
         self._entries: dict[int, list[tuple[int, int]]] = defaultdict(list)
         """Frame -> its (bin, rank) in `rule.order`."""
         self._repeat_ranks: dict[int, list[int]] = defaultdict(list)
@@ -97,8 +103,9 @@ class KeepPass:
     def likely(self, index: int, pts_ns: int) -> bool:
         """Whether frame `index` may be kept, told before its motion is known (such a frame is resized
         whole at once; one that is not is only sampled, and resized afterwards if it is kept all the same:
-        the first frame of a slide, or the first after a run of repeats)."""
-        if self._last_repeat:
+        the first frame of a slide, or the first after a run of repeats, or a frame that did not repeat
+        when one was due)."""
+        if self._last_repeat or self._repeat_due(index):
             return False
         return self._candidate(index) and (not self._rule.near_slide or self._slid_within(pts_ns))
 
@@ -117,12 +124,28 @@ class KeepPass:
             self._recent.append(repeat)
             self._recent_repeats += repeat
         self._last_repeat = repeat
+        if repeat:
+            if self._repeat_at is not None:
+                self._repeat_gaps.append(index - self._repeat_at)
+            self._repeat_at = index
         keep = not repeat and self._candidate(index) and (not rule.near_slide or self._slid_within(pts_ns))
         for b, rank in self._entries.get(index, ()):
             bisect.insort(self._seen_ranks[b], rank)
             if repeat:
                 bisect.insort(self._repeat_ranks[b], rank)
         return keep
+
+    def _repeat_due(self, index: int) -> bool:
+        """Whether frame `index` likely repeats the one before by the cadence of the last repeats: a
+        grabber faster than the scanner shows a frame twice every few frames (every 4th or 5th at 30 Hz
+        of a 25 Hz scanner); taking one for a repeat costs only its samples if it is not."""
+        gaps = self._repeat_gaps
+        if len(gaps) < CADENCE_OF or self._repeat_at is None:
+            return False
+        shortest = min(gaps)
+        since = index - self._repeat_at
+        longest = max(gaps)
+        return shortest >= 2 and longest <= 2 * shortest and shortest <= since <= longest
 
     def _sets_scale(self, index: int, pts_ns: int) -> bool:
         on_sweeps = self._rule.on_sweeps

@@ -308,3 +308,17 @@ def test_crop_and_resize_errors() -> None:
         crop_and_resize(gray.astype(np.uint16), CropBox(0, 0, 10, 10))
     with pytest.raises(ValueError, match="size_hw"):
         crop_and_resize(gray, CropBox(0, 0, 10, 10), size_hw=(0, 5))
+    with pytest.raises(ValueError, match="out must be"):
+        crop_and_resize(gray, CropBox(0, 0, 10, 10), size_hw=(5, 5), out=np.zeros((5, 6), np.uint8))
+
+
+@pytest.mark.parametrize(
+    "box", [CropBox(262, 52, 290, 520), CropBox(0, 0, 100, 100), CropBox(10, 20, 258, 272)]
+)
+def test_crop_and_resize_into_an_array_writes_there_what_it_would_return(box: CropBox) -> None:
+    gray = np.random.default_rng(3).integers(0, 256, SCREEN_HW, dtype=np.uint8)
+    blocks = np.zeros((2, *DEFAULT_SIZE_HW), np.uint8)
+    written = crop_and_resize(gray, box, out=blocks[1])
+    assert np.shares_memory(written, blocks[1])
+    np.testing.assert_array_equal(blocks[1], crop_and_resize(gray, box))
+    assert not blocks[0].any()

@@ -166,9 +166,9 @@ def test_the_pass_runs_opencv_on_one_thread_and_gives_the_count_back(
 
     seen: set[int] = set()
 
-    def resize(*args: object) -> npt.NDArray[np.uint8]:
+    def resize(*args: object, **kwargs: object) -> npt.NDArray[np.uint8]:
         seen.add(cv2.getNumThreads())
-        return crop_and_resize(*args)  # type: ignore[arg-type]
+        return crop_and_resize(*args, **kwargs)  # type: ignore[arg-type]
 
     monkeypatch.setattr(decode, "crop_and_resize", resize)
     before = cv2.getNumThreads()
@@ -190,6 +190,20 @@ def test_kept_images_are_held_in_blocks_and_read_back_by_frame_index() -> None:
     assert [int(image[0, 0]) for image in images] == [i % 251 for i in kept]
     assert int(images[2 * BLOCK_FRAMES + 2][2, 1]) == (2 * BLOCK_FRAMES + 2) % 251
     assert images.holds(np.array([0, 1, 2])).tolist() == [True, False, True]
+
+
+def test_an_image_made_in_the_spare_array_is_kept_without_a_copy_and_one_not_kept_is_overwritten() -> None:
+    images = FrameImages((3, 2))
+    for i in range(BLOCK_FRAMES + 2):
+        spare = images.spare()
+        spare[...] = i % 251
+        if i % 3:
+            images.add(i, spare)
+    images.add(BLOCK_FRAMES + 5, np.full((3, 2), 7, np.uint8))  # from elsewhere: copied
+    kept = [i for i in range(BLOCK_FRAMES + 2) if i % 3] + [BLOCK_FRAMES + 5]
+    assert images.holds(np.array(kept)).all()
+    assert not images.holds(np.array([0, 3, 6])).any()
+    assert [int(image[1, 1]) for image in images] == [i % 251 for i in kept[:-1]] + [7]
 
 
 def test_times_are_the_container_clock(recording: Recording) -> None:

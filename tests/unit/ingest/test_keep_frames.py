@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sacrum_data.ingest.grid import BinOrder
-from sacrum_data.ingest.keep_frames import SCALE_EVERY, SLIDE_REACH_S, KeepFrames
+from sacrum_data.ingest.keep_frames import CADENCE_OF, SCALE_EVERY, SLIDE_REACH_S, KeepFrames
 
 PERIOD_NS = 33_333_333
 
@@ -112,3 +112,38 @@ def test_after_a_repeat_the_next_frame_is_not_likely_but_kept_once_its_motion_sa
     assert not keeps.likely(n + 1, (n + 1) * PERIOD_NS)  # so it is only sampled ...
     assert keeps(n + 1, (n + 1) * PERIOD_NS, 5.0, 0.0)  # ... and kept all the same
     assert keeps.likely(n + 2, (n + 2) * PERIOD_NS)
+
+
+def test_repeats_at_a_cadence_make_the_frame_where_one_is_due_unlikely_and_decide_nothing() -> None:
+    # A 30 Hz grabber of a 25 Hz scanner: every 4th or 5th frame shows the one before again.
+    gaps = [4, 5, 5, 4, 5] * 20
+    repeats = np.cumsum(gaps) + SCALE_EVERY
+    motion = np.full(repeats[-1] + 2, 5.0)
+    motion[repeats] = 0.01
+    keeps = KeepFrames().start()
+    likely, kept = [], []
+    for i, m in enumerate(motion):
+        likely.append(keeps.likely(i, i * PERIOD_NS))
+        kept.append(keeps(i, i * PERIOD_NS, float(m), 0.0))
+    likely_at, kept_at = np.array(likely), np.array(kept)
+    np.testing.assert_array_equal(kept_at, decisions(KeepFrames(), motion, np.zeros(len(motion))))
+    assert not kept_at[repeats].any()
+    assert kept_at[repeats + 1].all()
+    cadence_known = repeats[CADENCE_OF + 1 :]
+    assert not likely_at[cadence_known].any()  # no repeat is resized once the cadence is known
+    assert likely_at[cadence_known[0] + 2 : cadence_known[0] + 4].all()  # nor only sampled before one is due
+    assert likely_at[repeats[: CADENCE_OF - 1]].all()  # before: a repeat comes unforeseen
+
+
+def test_repeats_at_irregular_gaps_make_no_frame_unlikely() -> None:
+    gaps = [3, 30, 7, 90, 12, 4, 60, 25, 9, 40, 5, 70]
+    repeats = np.cumsum(gaps) + SCALE_EVERY
+    motion = np.full(repeats[-1] + 50, 5.0)
+    motion[repeats] = 0.01
+    keeps = KeepFrames().start()
+    unlikely = []
+    for i, m in enumerate(motion):
+        if not keeps.likely(i, i * PERIOD_NS):
+            unlikely.append(i)
+        keeps(i, i * PERIOD_NS, float(m), 0.0)
+    assert unlikely == (repeats + 1).tolist()
