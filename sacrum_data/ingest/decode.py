@@ -28,6 +28,7 @@ from sacrum_data.records import BoolArray, CropBox, Float64Array, Int64Array
 from sacrum_data.sources.bags import open_recording
 from sacrum_data.sources.frame_tables import iter_png_frames
 from sacrum_data.sources.frames_in_bag import iter_message_frames
+from sacrum_data.sources.pixels import frame_to_gray
 from sacrum_data.sources.plus import choose_transform, iter_plus_frames, read_plus_sequence, usable_frames
 from sacrum_data.sources.video import VideoFrame, iter_video_frames, probe_video
 
@@ -335,7 +336,7 @@ def _sample_video(inputs: SubjectInputs, count: int) -> list[npt.NDArray[np.uint
                 # looks unchanged, which hides the image from the detector; take each frame once.
                 if frame is not None and frame.pts not in seen:
                     seen.add(frame.pts)
-                    samples.append(np.asarray(frame.to_ndarray(format="gray"), dtype=np.uint8))
+                    samples.append(frame_to_gray(frame, None))
                 if duration <= 0:
                     break
     except av.error.FFmpegError as error:

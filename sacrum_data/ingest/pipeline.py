@@ -88,18 +88,17 @@ def ingest_subject(
         measure_shift=estimated,
         pose_transform=settings.pose_transform,
     )
-    if known is None:
-        # Which frames the decode keeps does not depend on the poses: they are read beside it.
-        with _poses_read_aside(inputs, settings) as poses:
-            keep = KeepFrames(near_slide=True) if estimated else None
-            decoded = decode(poses.failing(progress), keep=keep)
-            track, layout = poses.result()
-    else:
-        with _region_found_aside(inputs) as region:
+    with _region_found_aside(inputs) as region:
+        if known is None:
+            # Which frames the decode keeps does not depend on the poses: they are read beside it.
+            with _poses_read_aside(inputs, settings) as poses:
+                keep = KeepFrames(near_slide=True) if estimated else None
+                decoded = decode(poses.failing(progress), keep=keep, region=region())
+                track, layout = poses.result()
+        else:
             track, layout = _probe_track(inputs, settings)
             keep = _keep_rule(track, layout, known, settings)
-            found = region()
-        decoded = decode(progress, keep=keep, region=found)
+            decoded = decode(progress, keep=keep, region=region())
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = check_pose_coverage(
