@@ -11,10 +11,9 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -77,28 +76,24 @@ def ingest_subject(
     """
     inputs = discover_subject(folder)
     settings = resolve(config, inputs.session)
-    # A bad sidecar is reported before the long decode, not after it.
-    stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
-    estimated = clock_is_estimated(inputs)
-    known = recorded_frame_times(inputs, settings, stamps)
-    decode = partial(
-        decode_frames,
+    with _region_found_aside(inputs) as region:
+        track = read_probe_track(inputs, settings)
+        layout = find_layout(inputs, track, settings)
+        # A bad sidecar is reported before the long decode, not after it.
+        stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
+        estimated = clock_is_estimated(inputs)
+        known = recorded_frame_times(inputs, settings, stamps)
+        keep = _keep_rule(track, layout, known, settings, estimated)
+        found = region()
+    decoded = decode_frames(
         inputs,
         config.frame_size_hw,
+        progress,
         measure_shift=estimated,
         pose_transform=settings.pose_transform,
+        keep=keep,
+        region=found,
     )
-    with _region_found_aside(inputs) as region:
-        if known is None:
-            # Which frames the decode keeps does not depend on the poses: they are read beside it.
-            with _poses_read_aside(inputs, settings) as poses:
-                keep = KeepFrames(near_slide=True) if estimated else None
-                decoded = decode(poses.failing(progress), keep=keep, region=region())
-                track, layout = poses.result()
-        else:
-            track, layout = _probe_track(inputs, settings)
-            keep = _keep_rule(track, layout, known, settings)
-            decoded = decode(progress, keep=keep, region=region())
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
     n_outside, n_unposed = check_pose_coverage(
@@ -170,53 +165,19 @@ def _region_found_aside(inputs: SubjectInputs) -> Iterator[Callable[[], FrameReg
         yield found.result
 
 
-def _probe_track(inputs: SubjectInputs, settings: SubjectSettings) -> tuple[PoseTrack, SweepLayout]:
-    track = read_probe_track(inputs, settings)
-    return track, find_layout(inputs, track, settings)
-
-
-class _PosesAside:
-    """The probe's track and sweeps, read in a thread."""
-
-    def __init__(self, read: Future[tuple[PoseTrack, SweepLayout]]) -> None:
-        self._read = read
-
-    def result(self) -> tuple[PoseTrack, SweepLayout]:
-        return self._read.result()
-
-    def failing(self, progress: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
-        """`progress`, raising the poses' error as soon as their read has failed (a bad bag stops the
-        decode within `decode.PROGRESS_EVERY` frames, not at its end)."""
-
-        def report(done: int, total: int) -> None:
-            if self._read.done() and self._read.exception() is not None:
-                self._read.result()
-            if progress is not None:
-                progress(done, total)
-
-        return report
-
-
-@contextmanager
-def _poses_read_aside(inputs: SubjectInputs, settings: SubjectSettings) -> Iterator[_PosesAside]:
-    """The poses read in a thread while the frames are decoded, where the decode needs no poses to
-    choose the frames it keeps (no sidecar): parsing a bag's ~100,000 pose records one by one is
-    Python's work, about 1-2 s of an ingest, while FFmpeg decodes in threads of its own
-    (docs/benchmarks.md)."""
-    with ThreadPoolExecutor(1, thread_name_prefix="poses") as pool:
-        yield _PosesAside(pool.submit(_probe_track, inputs, settings))
-
-
 def _keep_rule(
     track: PoseTrack,
     layout: SweepLayout,
-    known_ns: Int64Array,
+    known_ns: Int64Array | None,
     settings: SubjectSettings,
-) -> KeepFrames:
-    """Which frames' images the decode keeps (`keep_frames`) with frame times known before decoding:
+    estimated: bool,
+) -> KeepFrames | None:
+    """Which frames' images the decode keeps (`keep_frames`): with frame times known before decoding,
     each bin's nearest frames, twice as many as it takes (`KEEP_MARGIN`) past those taken for repeats,
-    so that the bins' own choice among the distinct ones, known only after the decode, finds them kept.
-    (With a clock to estimate, those near where the image slides; else all: `ingest_subject`.)"""
+    so that the bins' own choice among the distinct ones, known only after the decode, finds them kept;
+    with a clock to estimate, those near where the image slides; else all."""
+    if known_ns is None:
+        return KeepFrames(near_slide=True) if estimated else None
     config = settings.config
     position, _, valid = interpolate_poses(track, known_ns, int(config.max_pose_gap_ms * 1e6))
     placement = place_frames(layout, known_ns, position, valid, config.cols)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 import shutil
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sacrum_data.errors import RecordingError
 from sacrum_data.ingest import pipeline
 from sacrum_data.ingest.decode import DecodedFrames, decode_frames
 from sacrum_data.ingest.pipeline import SubjectOutcome, ingest_subject
@@ -215,31 +213,3 @@ def test_without_sidecar_the_clock_is_estimated_from_image_motion(
     off_by = np.abs(truth.col.to_numpy() - rows.col.to_numpy())
     assert off_by.max() <= 1
     assert (off_by == 0).mean() >= 0.98
-
-
-def test_without_sidecar_the_poses_are_read_beside_the_decode_and_their_error_stops_it(
-    subject: Subject, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    folder = tmp_path / "S01"
-    shutil.copytree(subject.folder, folder)
-    (sidecar,) = folder.glob("*.timestamps.csv")
-    sidecar.unlink()
-    readers: list[str] = []
-
-    def unreadable(*args: object) -> None:
-        readers.append(threading.current_thread().name)
-        raise RecordingError("the bag is damaged")
-
-    decoded: list[int] = []
-
-    def decoding(*args: Any, **kwargs: Any) -> DecodedFrames:
-        frames = decode_frames(*args, **kwargs)
-        decoded.append(len(frames.images))
-        return frames
-
-    monkeypatch.setattr(pipeline, "read_probe_track", unreadable)
-    monkeypatch.setattr(pipeline, "decode_frames", decoding)
-    with pytest.raises(RecordingError, match="the bag is damaged"):
-        ingest_subject(folder, IngestConfig(frame_size_hw=SMALL_HW))
-    assert readers == ["poses_0"]
-    assert not decoded  # the decode stopped at its first progress after the error, not at its end
