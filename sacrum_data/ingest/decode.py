@@ -237,7 +237,8 @@ class _Pass:
         images = FrameImages(size_hw)
         motion: list[float] = []
         shifts: list[float] = []
-        previous: npt.NDArray[np.float32] | None = None
+        previous: npt.NDArray[np.uint8] | None = None
+        previous_small: npt.NDArray[np.float32] | None = None
         window: npt.NDArray[np.float32] | None = None
         for n, frame in enumerate(
             _iter_frames(self.inputs, box=self.box, pose_transform=self.pose_transform)
@@ -245,21 +246,24 @@ class _Pass:
             image = None
             if sampler is None or n < CHECKED_FRAMES or keeps is None or keeps.likely(n, frame.pts_ns):
                 image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
-                sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE]
+                # A copy: the spare array is written over by the next frame unless this one is kept.
+                sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE].copy()
                 if n < CHECKED_FRAMES and sampler and not sampler.matches(frame.gray, image, MOTION_STRIDE):
                     sampler = None
                     logger.debug("Sampled pixels differ from the resized frame's: sampler not used.")
             else:
                 sampled = sampler.sample(frame.gray)
-            small = sampled.astype(np.float32)
-            motion.append(0.0 if previous is None else float(np.mean(np.abs(small - previous))))
+            motion.append(0.0 if previous is None else mean_abs_change(previous, sampled))
             if self.measure_shift:
+                small = sampled.astype(np.float32)
                 if window is None:
                     window = np.asarray(cv2.createHanningWindow((small.shape[1], small.shape[0]), cv2.CV_32F))
+                before = previous_small
                 shifts.append(
-                    0.0 if previous is None else float(cv2.phaseCorrelate(previous, small, window)[0][0])
+                    0.0 if before is None else float(cv2.phaseCorrelate(before, small, window)[0][0])
                 )
-            previous = small
+                previous_small = small
+            previous = sampled
             if keeps is None or keeps(n, frame.pts_ns, motion[-1], shifts[-1] if shifts else 0.0):
                 if image is None:
                     image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
@@ -283,6 +287,13 @@ class _Pass:
             shift,
             images,
         )
+
+
+def mean_abs_change(before: npt.NDArray[np.uint8], after: npt.NDArray[np.uint8]) -> float:
+    """The mean absolute difference of two uint8 images, rounded to float32: numpy's mean of their float32
+    difference, the motion ingest measured before, to the bit where its float32 sum is exact (images
+    under 2**24 / 255 pixels; beyond, this one is the exact mean), in a third of its time."""
+    return float(np.float32(cv2.norm(before, after, cv2.NORM_L1) / before.size))
 
 
 def _crop_box(inputs: SubjectInputs) -> tuple[CropBox, bool, tuple[int, int]]:

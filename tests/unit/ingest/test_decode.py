@@ -21,6 +21,7 @@ from sacrum_data.ingest.decode import (
     FrameImages,
     decode_again,
     decode_frames,
+    mean_abs_change,
 )
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
 from sacrum_data.ingest.keep_frames import KeepFrames
@@ -308,3 +309,19 @@ def test_png_frames_are_timed_by_their_table(tmp_path: Path) -> None:
     np.testing.assert_array_equal(decoded.pts_ns, stamps)
     assert (decoded.crop, decoded.crop_detected) == (BOX, True)
     assert np.flatnonzero(repeated_frames(decoded.motion)).tolist() == [10, 11]
+
+
+@pytest.mark.parametrize("shape", [(68, 65), (1, 1), (256, 256), (600, 800)])
+def test_the_mean_absolute_change_is_numpys_float32_mean_to_the_bit(shape: tuple[int, int]) -> None:
+    # To the bit where numpy's float32 sum is exact (under 2**24 / 255 pixels: every sampled stored
+    # size up to 1024 x 1024); beyond, the exact mean rounded to float32, which numpy's is not.
+    rng = np.random.default_rng(shape[0])
+    for _ in range(50):
+        a = rng.integers(0, 256, shape, dtype=np.uint8)
+        b = np.clip(a.astype(int) + rng.integers(-3, 4, shape), 0, 255).astype(np.uint8)
+        for x, y in ((a, b), (a, rng.integers(0, 256, shape, dtype=np.uint8)), (a, a)):
+            exact = np.abs(y.astype(np.int64) - x).sum() / x.size
+            assert mean_abs_change(x, y) == float(np.float32(exact))
+            if x.size <= 2**24 // 255:
+                by_numpy = np.mean(np.abs(y.astype(np.float32) - x.astype(np.float32)))
+                assert mean_abs_change(x, y) == float(by_numpy)
