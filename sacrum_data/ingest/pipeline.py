@@ -154,9 +154,9 @@ def ingest_subject(
 
 @contextmanager
 def _region_found_aside(inputs: SubjectInputs) -> Iterator[Callable[[], FrameRegion | None]]:
-    """The ultrasound region of a video, found in a thread while the poses are read (the region's
-    seeks and decoding release the GIL; about 0.3 s of a sidecar subject's ingest on 2 cores,
-    docs/benchmarks.md); within, a call gives it, or None for other sources, found by the decode."""
+    """The ultrasound region of a video, found in a thread while the poses are read (both need the GIL
+    for most of their work, so they overlap by 0.2-0.5 s at best; docs/decisions.md, "Ingest speed");
+    within, a call gives it, or None for other sources, found by the decode."""
     if inputs.frame_kind is not FrameSourceKind.VIDEO:
         yield lambda: None
         return
