@@ -6,9 +6,11 @@ Alternates, `--repeat` times: decode only (a new Python process that imports PyA
 to gray and keeps nothing: the floor any ingest of this video stands on), then `sacrum-data ingest` of
 a raw folder holding this subject alone (a new process, `-j 1`: inputs hashed, poses read, frames
 decoded, clock, bins, the dataset written). Process start and imports count in both. Reports the best
-time of each, their ratio, every time measured, the ingest process's peak RSS (`wait4`'s ru_maxrss) and
-the load average around the run. `--pythonpath DIR` runs the sacrum_data found in DIR (e.g. an export of
-an older commit) for the ingest.
+time of each, their ratio, every time measured, the CPU seconds of each (user + system, best of the
+runs, and their ratio: less moved by a host's steal time than the wall clock, which the target is
+on), the ingest process's peak RSS (`wait4`'s ru_maxrss) and the load average around the run.
+`--pythonpath DIR` runs the sacrum_data found in DIR (e.g. an export of an older commit) for the
+ingest.
 
 Both run as an installed package does, with its bytecode cached: PYTHONDONTWRITEBYTECODE is dropped and the
 ingest's modules are imported once before the first timed run (where it is set, as on our VM, every
@@ -39,8 +41,9 @@ print(count)
 """
 
 
-def timed(command: list[str], env: dict[str, str] | None = None) -> tuple[float, int, str]:
-    """Run `command` to its end: wall seconds, peak RSS (KiB) and its standard output."""
+def timed(command: list[str], env: dict[str, str] | None = None) -> tuple[float, float, int, str]:
+    """Run `command` to its end: wall seconds, CPU seconds (user + system, its threads and children
+    included), peak RSS (KiB) and its standard output."""
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         started = time.perf_counter()
         process = subprocess.Popen(command, env=env, stdout=out, stderr=err)
@@ -51,7 +54,7 @@ def timed(command: list[str], env: dict[str, str] | None = None) -> tuple[float,
         err.seek(0)
         if process.returncode:
             raise SystemExit(f"{command[:5]} failed ({process.returncode}): {err.read().decode()[-2000:]}")
-        return elapsed, usage.ru_maxrss, out.read().decode()
+        return elapsed, usage.ru_utime + usage.ru_stime, usage.ru_maxrss, out.read().decode()
 
 
 def find_video(subject: Path, env: dict[str, str]) -> str:
@@ -83,6 +86,8 @@ def main() -> None:
     load_before = os.getloadavg()
     decode_s: list[float] = []
     ingest_s: list[float] = []
+    decode_cpu_s: list[float] = []
+    ingest_cpu_s: list[float] = []
     peaks_kib: list[int] = []
     frames = 0
     with tempfile.TemporaryDirectory(prefix="ingest-speed-") as work:
@@ -91,12 +96,14 @@ def main() -> None:
         (raw / args.subject.name).symlink_to(args.subject.resolve(), target_is_directory=True)
         ingest = [sys.executable, "-P", "-c", "from sacrum_data.cli import main; main()", "ingest"]
         for _ in range(args.repeat):
-            seconds, _, out = timed([sys.executable, "-c", DECODE_ONLY, video], env)
+            seconds, cpu_s, _, out = timed([sys.executable, "-c", DECODE_ONLY, video], env)
             decode_s.append(seconds)
+            decode_cpu_s.append(cpu_s)
             frames = int(out)
             grids = Path(work) / "grids"
-            seconds, peak, _ = timed([*ingest, str(raw), "--out", str(grids), "-q", "-j", "1"], env)
+            seconds, cpu_s, peak, _ = timed([*ingest, str(raw), "--out", str(grids), "-q", "-j", "1"], env)
             ingest_s.append(seconds)
+            ingest_cpu_s.append(cpu_s)
             peaks_kib.append(peak)
             shutil.rmtree(grids)
     record: dict[str, Any] = {
@@ -108,6 +115,9 @@ def main() -> None:
         "ratio": round(min(ingest_s) / min(decode_s), 2),
         "decode_runs_s": [round(s, 2) for s in decode_s],
         "ingest_runs_s": [round(s, 2) for s in ingest_s],
+        "decode_cpu_s": round(min(decode_cpu_s), 2),
+        "ingest_cpu_s": round(min(ingest_cpu_s), 2),
+        "cpu_ratio": round(min(ingest_cpu_s) / min(decode_cpu_s), 2),
         "ingest_peak_rss_mib": round(max(peaks_kib) / 1024),
         "load_average_before_after": [round(x, 1) for x in (*load_before, *os.getloadavg())],
     }
