@@ -42,8 +42,6 @@ CHECKED_FRAMES = 4
 """The first frames are resized whole and their samples compared with the sampler's before it is used;
 every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
 BLOCK_FRAMES = 256
-PROGRESS_EVERY = 250
-"""A decode tells its progress every 250 frames."""
 
 
 class FrameImages:
@@ -273,7 +271,7 @@ class _Pass:
             indices.append(frame.index)
             pts.append(frame.pts_ns)
             images.n_frames = n + 1
-            if progress is not None and images.n_frames % PROGRESS_EVERY == 0:
+            if progress is not None and images.n_frames % 250 == 0:
                 progress(images.n_frames, max(total, images.n_frames))
         if not pts:
             raise RecordingError(f"'{self.inputs.frames}' holds no frames.")
