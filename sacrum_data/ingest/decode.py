@@ -1,9 +1,9 @@
 """One pass over a subject's frames: the ultrasound region cut out and resized, with times and motion.
 
 Every frame gives its time and its motion; only the frames a caller keeps (those a bin can take) are
-resized whole and held, the others' motion is measured on the same pixels, sampled (`area_samples`).
-The kept images are held in blocks of `BLOCK_FRAMES`, not one array per frame, so that a worker's memory
-goes back as a whole when its subject is done.
+kept (`frame_images`: held as cut out up to a byte budget, else resized), the others' motion is measured
+on their resized pixels, sampled from the cut-out (`area_samples`). A video is decoded in a thread a few
+frames ahead of this work (`read_ahead`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import logging
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
 
 import av
 import cv2
@@ -23,8 +22,11 @@ from sacrum_data.errors import RecordingError
 from sacrum_data.ingest.area_samples import AreaSampler, area_sampler
 from sacrum_data.ingest.crop import crop_and_resize, detect_ultrasound_region
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs, find_image_topics
+from sacrum_data.ingest.frame_images import FrameImages
+from sacrum_data.ingest.frame_motion import FrameMotion
 from sacrum_data.ingest.keep_frames import KeepFrames
-from sacrum_data.records import BoolArray, CropBox, Float64Array, Int64Array
+from sacrum_data.ingest.read_ahead import read_ahead
+from sacrum_data.records import CropBox, Float64Array, Int64Array
 from sacrum_data.sources.bags import open_recording
 from sacrum_data.sources.frame_tables import iter_png_frames
 from sacrum_data.sources.frames_in_bag import iter_message_frames
@@ -41,50 +43,8 @@ MOTION_STRIDE = 4
 CHECKED_FRAMES = 4
 """The first frames are resized whole and their samples compared with the sampler's before it is used;
 every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
-BLOCK_FRAMES = 256
-
-
-class FrameImages:
-    """The kept frames' images, (H, W) uint8 each, by frame index; `len` counts every decoded frame."""
-
-    def __init__(self, size_hw: tuple[int, int]) -> None:
-        self.size_hw = size_hw
-        self._blocks: list[npt.NDArray[np.uint8]] = []
-        self._slot: dict[int, int] = {}
-        self.n_frames = 0
-        """Frames decoded, kept or not."""
-
-    def __len__(self) -> int:
-        return self.n_frames
-
-    def __getitem__(self, index: int | np.integer[Any]) -> npt.NDArray[np.uint8]:
-        slot = self._slot.get(int(index))
-        if slot is None:
-            raise IndexError(f"frame {index} was decoded but its image was not kept")
-        image: npt.NDArray[np.uint8] = self._blocks[slot // BLOCK_FRAMES][slot % BLOCK_FRAMES]
-        return image
-
-    def __iter__(self) -> Iterator[npt.NDArray[np.uint8]]:
-        return (self[i] for i in sorted(self._slot))
-
-    def holds(self, indices: Int64Array) -> BoolArray:
-        """(K,) whether each of the frames `indices` was kept."""
-        return np.array([int(i) in self._slot for i in indices], dtype=bool)
-
-    def spare(self) -> npt.NDArray[np.uint8]:
-        """The array the next image kept will lie in, to resize a frame into: `add` of it keeps it
-        without a copy; another image added, or none, overwrites it."""
-        slot = len(self._slot)
-        if slot // BLOCK_FRAMES == len(self._blocks):
-            self._blocks.append(np.empty((BLOCK_FRAMES, *self.size_hw), np.uint8))
-        spare: npt.NDArray[np.uint8] = self._blocks[slot // BLOCK_FRAMES][slot % BLOCK_FRAMES]
-        return spare
-
-    def add(self, index: int, image: npt.NDArray[np.uint8]) -> None:
-        target = self.spare()
-        if image.ctypes.data != target.ctypes.data:
-            target[...] = image
-        self._slot[index] = len(self._slot)
+READ_AHEAD = 8
+"""Decoded frames a video's decode runs ahead of the work on them (a few MB)."""
 
 
 @dataclass(frozen=True)
@@ -139,13 +99,15 @@ def decode_frames(
     pose_transform: str | None = None,
     keep: KeepFrames | None = None,
     region: FrameRegion | None = None,
+    held_bytes: int = 0,
 ) -> DecodedFrames:
     """Find the ultrasound region (`find_region`, unless given), then decode every frame once.
 
     A PLUS sequence's frames are whole (no screen around them) unless session.yaml gives a crop; only
     those whose image and pose transform (`pose_transform`, else session.yaml's, else the one that
     moves, as the poses are chosen) are OK are decoded. `keep` says which frames' images are kept
-    (None: all); times, motion and shifts are the same whichever are.
+    (None: all); times, motion and shifts are the same whichever are. Up to `held_bytes` of them are
+    held as cut out and resized when read (`frame_images`), the same images for less work.
 
     Raises:
         RecordingError: the source cannot be read, holds no frames, or has no detectable region.
@@ -155,7 +117,7 @@ def decode_frames(
     box = found.box
     sampler = area_sampler((box.h, box.w), size_hw, MOTION_STRIDE)
     named = pose_transform or inputs.session.pose_transform
-    decode = _Pass(inputs, box, size_hw, measure_shift, named, total)
+    decode = _Pass(inputs, box, size_hw, measure_shift, named, total, held_bytes)
     with _opencv_threads(1):
         try:
             pts, indices, moves, shifts, images = decode(sampler, keep, progress)
@@ -219,6 +181,8 @@ class _Pass:
     pose_transform: str | None
     total: int
     """The frame count expected (for progress)."""
+    held_bytes: int = 0
+    """Memory for kept frames held as cut out (`frame_images`), resized only when the bins take them."""
 
     def __call__(
         self,
@@ -226,72 +190,88 @@ class _Pass:
         keep: KeepFrames | None,
         progress: Callable[[int, int], None] | None,
     ) -> tuple[Int64Array, Int64Array, Float64Array, Float64Array, FrameImages]:
-        """Presentation times, source indices, motion, shifts (zeros unless measured), kept images."""
+        """Presentation times, source indices, motion, shifts (zeros unless measured), kept images.
+
+        A frame is resized as it is decoded only where its motion needs the resized pixels (no sampler:
+        every frame; the first `CHECKED_FRAMES`, to check the sampler) or where it is likely kept and
+        cannot be held; else its motion is sampled from the cut-out, and if kept it is held (resized
+        when read) or, past the budget, resized and its sample checked.
+        """
         total = self.total
         whole, size_hw = CropBox(0, 0, self.box.w, self.box.h), self.size_hw
         keeps = None if keep is None else keep.start()
         indices: list[int] = []
         pts: list[int] = []
-        images = FrameImages(size_hw)
-        motion: list[float] = []
-        shifts: list[float] = []
-        previous: npt.NDArray[np.uint8] | None = None
-        previous_small: npt.NDArray[np.float32] | None = None
-        window: npt.NDArray[np.float32] | None = None
-        for n, frame in enumerate(
-            _iter_frames(self.inputs, box=self.box, pose_transform=self.pose_transform)
-        ):
-            image = None
-            if sampler is None or n < CHECKED_FRAMES or keeps is None or keeps.likely(n, frame.pts_ns):
-                image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
-                # A copy: the spare array is written over by the next frame unless this one is kept.
-                sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE].copy()
-                if n < CHECKED_FRAMES and sampler and not sampler.matches(frame.gray, image, MOTION_STRIDE):
-                    sampler = None
-                    logger.debug("Sampled pixels differ from the resized frame's: sampler not used.")
-            else:
-                sampled = sampler.sample(frame.gray)
-            motion.append(0.0 if previous is None else mean_abs_change(previous, sampled))
-            if self.measure_shift:
-                small = sampled.astype(np.float32)
-                if window is None:
-                    window = np.asarray(cv2.createHanningWindow((small.shape[1], small.shape[0]), cv2.CV_32F))
-                before = previous_small
-                shifts.append(
-                    0.0 if before is None else float(cv2.phaseCorrelate(before, small, window)[0][0])
-                )
-                previous_small = small
-            previous = sampled
-            if keeps is None or keeps(n, frame.pts_ns, motion[-1], shifts[-1] if shifts else 0.0):
-                if image is None:
+        images = self._images(sampler)
+        motion = FrameMotion(self.measure_shift)
+        with self._frames() as frames:
+            for n, frame in enumerate(frames):
+                image = None
+                likely = keeps is None or keeps.likely(n, frame.pts_ns)
+                if sampler is None or n < CHECKED_FRAMES or (likely and not images.can_hold()):
                     image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
-                    if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
-                        raise _SampleMismatchError(f"frame {n}'s sampled pixels differ from its resized ones")
-                images.add(n, image)
-            indices.append(frame.index)
-            pts.append(frame.pts_ns)
-            images.n_frames = n + 1
-            if progress is not None and images.n_frames % 250 == 0:
-                progress(images.n_frames, max(total, images.n_frames))
+                    # A copy: the spare array is written over by the next frame unless this one is kept.
+                    sampled = image[::MOTION_STRIDE, ::MOTION_STRIDE].copy()
+                    if (
+                        n < CHECKED_FRAMES
+                        and sampler
+                        and not sampler.matches(frame.gray, image, MOTION_STRIDE)
+                    ):
+                        sampler = None
+                        logger.debug("Sampled pixels differ from the resized frame's: sampler not used.")
+                else:
+                    sampled = sampler.sample(frame.gray)
+                moved, shifted = motion.measure(sampled)
+                if keeps is None or keeps(n, frame.pts_ns, moved, shifted):
+                    if image is None and images.can_hold():
+                        images.hold(n, frame.gray)
+                    else:
+                        if image is None:
+                            image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
+                            if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
+                                raise _SampleMismatchError(
+                                    f"frame {n}'s sampled pixels differ from its resized ones"
+                                )
+                        images.add(n, image)
+                indices.append(frame.index)
+                pts.append(frame.pts_ns)
+                images.n_frames = n + 1
+                if progress is not None and images.n_frames % 250 == 0:
+                    progress(images.n_frames, max(total, images.n_frames))
         if not pts:
             raise RecordingError(f"'{self.inputs.frames}' holds no frames.")
         if progress is not None:
             progress(len(pts), len(pts))
-        shift = np.asarray(shifts) if self.measure_shift else np.zeros(len(pts))
+        shift = np.asarray(motion.shifts) if self.measure_shift else np.zeros(len(pts))
         return (
             np.asarray(pts, dtype=np.int64),
             np.asarray(indices, dtype=np.int64),
-            np.asarray(motion),
+            np.asarray(motion.moves),
             shift,
             images,
         )
 
+    def _images(self, sampler: AreaSampler | None) -> FrameImages:
+        """Where the pass keeps images: with a sampler, frames are held up to `held_bytes`, each checked
+        against its sample when read (without one, every frame is resized: its motion needs it)."""
+        if sampler is None:
+            return FrameImages(self.size_hw)
 
-def mean_abs_change(before: npt.NDArray[np.uint8], after: npt.NDArray[np.uint8]) -> float:
-    """The mean absolute difference of two uint8 images, rounded to float32: numpy's mean of their float32
-    difference, the motion ingest measured before, to the bit where its float32 sum is exact (images
-    under 2**24 / 255 pixels; beyond, this one is the exact mean), in a third of its time."""
-    return float(np.float32(cv2.norm(before, after, cv2.NORM_L1) / before.size))
+        def check(cut_out: npt.NDArray[np.uint8], resized: npt.NDArray[np.uint8]) -> bool:
+            return sampler.matches(cut_out, resized, MOTION_STRIDE)
+
+        return FrameImages(self.size_hw, (self.box.h, self.box.w), self.held_bytes, check)
+
+    @contextmanager
+    def _frames(self) -> Iterator[Iterator[VideoFrame]]:
+        """The source's frames cut to the box: a video's decoded in a thread beside the work on each
+        (`read_ahead`: both in C); other sources' are read in Python, in this thread."""
+        frames = _iter_frames(self.inputs, box=self.box, pose_transform=self.pose_transform)
+        if self.inputs.frame_kind is not FrameSourceKind.VIDEO:
+            yield frames
+            return
+        with read_ahead(frames, READ_AHEAD) as drawn:
+            yield drawn
 
 
 def _crop_box(inputs: SubjectInputs) -> tuple[CropBox, bool, tuple[int, int]]:

@@ -45,6 +45,12 @@ from sacrum_data.sources.frame_tables import read_frame_timestamps
 
 logger = logging.getLogger(__name__)
 
+HELD_FRAMES_BYTES = 512 * 2**20
+"""Memory for the frames a decode keeps as cut out, resized only if a bin takes them (`frame_images`),
+for an ingest with one worker: about 3,500 frames of a `paper` video, most of those it keeps."""
+HELD_FRAMES_SHARED_BYTES = 128 * 2**20
+"""The same, for each of several workers: in `-j 2` the process tree stays under 1.5 GB
+(bench/ingest_memory.py, docs/benchmarks.md), and the frames past it are resized as kept."""
 KEEP_MARGIN = 2
 """With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames
 past those it takes for repeats: the bins choose among the distinct ones, known only after the decode
@@ -66,10 +72,12 @@ def ingest_subject(
     config: IngestConfig,
     progress: Callable[[int, int], None] | None = None,
     sources: tuple[SourceFile, ...] | None = None,
+    held_bytes: int = HELD_FRAMES_BYTES,
 ) -> SubjectOutcome:
     """Turn one subject folder into its grid: poses, sweeps, frames, clock, bins.
 
-    `sources` are the folder's input files with their hashes, when the caller has them already.
+    `sources` are the folder's input files with their hashes, when the caller has them already;
+    `held_bytes` the memory the decode may hold kept frames in as cut out (`HELD_FRAMES_BYTES`).
 
     Raises:
         SacrumDataError: any problem with the recordings, naming the file and what to do.
@@ -93,6 +101,7 @@ def ingest_subject(
         pose_transform=settings.pose_transform,
         keep=keep,
         region=found,
+        held_bytes=held_bytes,
     )
     sync = time_frames(inputs, decoded, layout, settings, stamps, track)
     position, quat, valid = interpolate_poses(track, sync.frame_time_ns, int(config.max_pose_gap_ms * 1e6))
@@ -219,13 +228,15 @@ class _IngestTask:
 
     config: IngestConfig
     staging: Path
+    held_bytes: int
+    """Each worker's memory for frames held as cut out (`HELD_FRAMES_BYTES`)."""
 
     def __call__(
         self, item: tuple[Path, tuple[SourceFile, ...] | None], progress: Callable[[int, int], None] | None
     ) -> StagedOutcome:
         folder, sources = item
         try:
-            outcome = ingest_subject(folder, self.config, progress, sources)
+            outcome = ingest_subject(folder, self.config, progress, sources, self.held_bytes)
         except OSError as error:  # an unreadable input file fails this subject, not the run
             raise RecordingError(f"cannot read '{folder}': {error}") from error
         return StagedOutcome(stage_subject(self.staging, outcome.grid), outcome.report)
@@ -262,8 +273,11 @@ def ingest_raw(
         todo = [f for f, s in hashed.items() if s is None or known.get(f.name) != source_hash(s)]
         skipped = tuple(f.name for f in hashed if f not in todo)
         run = run_parallel if fail_fast else run_each
+        workers = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
         outcomes = run(
-            _IngestTask(config, write.staging),
+            _IngestTask(
+                config, write.staging, HELD_FRAMES_BYTES if workers == 1 else HELD_FRAMES_SHARED_BYTES
+            ),
             [(f, hashed[f]) for f in todo],
             [f.name for f in todo],
             jobs=jobs or os.cpu_count() or 1,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,15 +16,9 @@ from sacrum_data.errors import RecordingError
 from sacrum_data.ingest import decode
 from sacrum_data.ingest.area_samples import area_sampler
 from sacrum_data.ingest.crop import crop_and_resize
-from sacrum_data.ingest.decode import (
-    BLOCK_FRAMES,
-    MOTION_STRIDE,
-    FrameImages,
-    decode_again,
-    decode_frames,
-    mean_abs_change,
-)
+from sacrum_data.ingest.decode import MOTION_STRIDE, decode_again, decode_frames
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs
+from sacrum_data.ingest.frame_motion import mean_abs_change
 from sacrum_data.ingest.keep_frames import KeepFrames
 from sacrum_data.ingest.repeats import repeated_frames
 from sacrum_data.ingest.session import SessionSettings
@@ -135,6 +130,38 @@ def test_only_the_kept_frames_images_are_made_and_nothing_else_changes(recording
         some.images[4]
 
 
+def test_frames_held_as_cut_out_give_the_same_images_for_fewer_resizes_in_the_pass(
+    recording: Recording, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    size_hw = (37, 41)
+    inputs = video_inputs(recording.h264)
+    on_sweeps = np.zeros(N_FRAMES, dtype=bool)
+    on_sweeps[5:30:3] = True
+    keep = KeepFrames(candidates=on_sweeps, skip_repeats=False)
+    resized = decode_frames(inputs, size_hw, measure_shift=True, keep=keep)
+    calls: list[int] = []
+
+    def counted(*args: object, **kwargs: object) -> npt.NDArray[np.uint8]:
+        calls.append(1)
+        return crop_and_resize(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(decode, "crop_and_resize", counted)
+    resizes = {}
+    area = resized.crop.w * resized.crop.h  # the cut-out's bytes
+    for room in (0, 3, N_FRAMES):
+        calls.clear()
+        held = decode_frames(inputs, size_hw, measure_shift=True, keep=keep, held_bytes=room * area)
+        resizes[room] = len(calls)
+        for field in ("pts_ns", "motion", "shift_px", "source_index"):
+            np.testing.assert_array_equal(getattr(held, field), getattr(resized, field))
+        np.testing.assert_array_equal(held.images.holds(np.arange(N_FRAMES)), on_sweeps)
+        for i in np.flatnonzero(on_sweeps):
+            np.testing.assert_array_equal(held.images[i], resized.images[i])
+    # Each frame held is one resize fewer in the pass; with room for all, only the checked first frames.
+    assert resizes[0] - resizes[3] == 3
+    assert resizes[N_FRAMES] == decode.CHECKED_FRAMES
+
+
 def test_decoding_again_gives_the_frames_asked_for_and_ends_at_the_last(
     recording: Recording, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -181,30 +208,24 @@ def test_the_pass_runs_opencv_on_one_thread_and_gives_the_count_back(
         cv2.setNumThreads(before)
 
 
-def test_kept_images_are_held_in_blocks_and_read_back_by_frame_index() -> None:
-    images = FrameImages((3, 2))
-    kept = list(range(0, 3 * BLOCK_FRAMES, 2))
-    for i in kept:
-        images.add(i, np.full((3, 2), i % 251, np.uint8))
-    images.n_frames = 3 * BLOCK_FRAMES
-    assert len(images) == 3 * BLOCK_FRAMES
-    assert [int(image[0, 0]) for image in images] == [i % 251 for i in kept]
-    assert int(images[2 * BLOCK_FRAMES + 2][2, 1]) == (2 * BLOCK_FRAMES + 2) % 251
-    assert images.holds(np.array([0, 1, 2])).tolist() == [True, False, True]
+def test_a_videos_frames_are_decoded_in_a_thread_ahead_of_the_work_on_them(
+    recording: Recording, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    iter_frames = decode._iter_frames
+    decoded_on: set[str] = set()
 
+    def failing(*args: object, **kwargs: object) -> object:
+        for frame in iter_frames(*args, **kwargs):  # type: ignore[arg-type]
+            decoded_on.add(threading.current_thread().name)
+            if frame.index == 20:
+                raise RecordingError("frame 20 fails to decode")
+            yield frame
 
-def test_an_image_made_in_the_spare_array_is_kept_without_a_copy_and_one_not_kept_is_overwritten() -> None:
-    images = FrameImages((3, 2))
-    for i in range(BLOCK_FRAMES + 2):
-        spare = images.spare()
-        spare[...] = i % 251
-        if i % 3:
-            images.add(i, spare)
-    images.add(BLOCK_FRAMES + 5, np.full((3, 2), 7, np.uint8))  # from elsewhere: copied
-    kept = [i for i in range(BLOCK_FRAMES + 2) if i % 3] + [BLOCK_FRAMES + 5]
-    assert images.holds(np.array(kept)).all()
-    assert not images.holds(np.array([0, 3, 6])).any()
-    assert [int(image[1, 1]) for image in images] == [i % 251 for i in kept[:-1]] + [7]
+    monkeypatch.setattr(decode, "_iter_frames", failing)
+    with pytest.raises(RecordingError, match="frame 20 fails"):
+        decode_frames(video_inputs(recording.lossless), (50, 48))
+    assert decoded_on == {"read-ahead"}
+    assert not [t for t in threading.enumerate() if t.name == "read-ahead"]
 
 
 def test_times_are_the_container_clock(recording: Recording) -> None:
