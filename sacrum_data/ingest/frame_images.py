@@ -16,6 +16,7 @@ a whole when its subject is done.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,8 @@ from sacrum_data.records import BoolArray, CropBox, Int64Array
 __all__ = ["BLOCK_FRAMES", "FrameImages"]
 
 BLOCK_FRAMES = 256
+STACK_THREADS = 2
+"""Threads `FrameImages.stack` resizes held frames on."""
 
 Image = npt.NDArray[np.uint8]
 
@@ -87,12 +90,37 @@ class FrameImages:
         slot = self._resized.slot.get(int(index))
         if slot is not None:
             return self._resized[slot]
-        held = self._held.slot.get(int(index))
+        return self._resize_held(int(index), None)
+
+    def stack(self, indices: Int64Array, threads: int = STACK_THREADS) -> npt.NDArray[np.uint8]:
+        """(K, H, W) the images of frames `indices` (a frame may come more than once) in one new array;
+        held frames are resized straight into it, on `threads` threads (OpenCV's resize releases the
+        GIL: after the decode the cores are free)."""
+        out = np.empty((len(indices), *self.size_hw), np.uint8)
+
+        def fill(part: range) -> None:
+            for k in part:
+                index = int(indices[k])
+                slot = self._resized.slot.get(index)
+                if slot is None:
+                    self._resize_held(index, out[k])
+                else:
+                    out[k] = self._resized[slot]
+
+        if threads <= 1 or len(indices) < 2 * threads:
+            fill(range(len(indices)))
+            return out
+        with ThreadPoolExecutor(threads, thread_name_prefix="stack") as pool:
+            list(pool.map(fill, [range(t, len(indices), threads) for t in range(threads)]))
+        return out
+
+    def _resize_held(self, index: int, out: Image | None) -> Image:
+        held = self._held.slot.get(index)
         if held is None:
             raise IndexError(f"frame {index} was decoded but its image was not kept")
         region = self._held[held]
         h, w = self._held.size_hw
-        image = crop_and_resize(region, CropBox(0, 0, w, h), self.size_hw)
+        image = crop_and_resize(region, CropBox(0, 0, w, h), self.size_hw, out=out)
         if self._check is not None and not self._check(region, image):
             raise RuntimeError(f"frame {index}: its motion was measured on pixels other than its image's")
         return image

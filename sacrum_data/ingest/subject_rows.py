@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from sacrum_data.dataset import BinRows, FrameRows, SourceFile, SubjectGrid, SubjectRow, subject_grid
 from sacrum_data.ingest.clock.result import SyncConfig, SyncMethod, SyncResult
 from sacrum_data.ingest.decode import DecodedFrames
@@ -42,9 +40,7 @@ def ingested_grid(
     """
     index = selection.frame  # [rows, cols, k] indices into the decoded frames
     rows, cols, k = index.shape
-    frames = np.stack([decoded.images[i] for i in index.reshape(-1)]).reshape(
-        rows, cols, k, *config.frame_size_hw
-    )
+    frames = decoded.images.stack(index.reshape(-1)).reshape(rows, cols, k, *config.frame_size_hw)
     bins = BinRows(
         selection.center_mm,
         selection.n_candidates,

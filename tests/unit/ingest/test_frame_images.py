@@ -104,3 +104,21 @@ def test_a_held_frame_whose_check_fails_is_an_error_when_read() -> None:
     with pytest.raises(RuntimeError, match="frame 3"):
         images[3]
     assert seen == [(*REGION_HW, *SIZE_HW)]
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_a_stack_of_held_and_resized_frames_is_their_images_in_order(threads: int) -> None:
+    regions = cut_outs(12)
+    images = FrameImages(SIZE_HW, REGION_HW, 5 * REGION_HW[0] * REGION_HW[1])
+    for i, region in enumerate(regions):
+        if images.can_hold():
+            images.hold(i, region)
+        else:
+            images.add(i, resized(region))
+    order = np.array([11, 0, 4, 5, 4, 7, 0, 2, 9, 11, 3, 6, 1])  # held (0-4) and resized, some twice
+    stacked = images.stack(order, threads=threads)
+    assert stacked.shape == (len(order), *SIZE_HW)
+    for k, i in enumerate(order):
+        np.testing.assert_array_equal(stacked[k], resized(regions[i]))
+    with pytest.raises(IndexError, match="frame 40 "):
+        images.stack(np.array([1, 40, 2]), threads=threads)
