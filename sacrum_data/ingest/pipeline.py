@@ -47,10 +47,9 @@ logger = logging.getLogger(__name__)
 
 HELD_FRAMES_BYTES = 512 * 2**20
 """Memory for the frames a decode keeps as cut out, resized only if a bin takes them (`frame_images`),
-for an ingest with one worker: about 3,500 frames of a `paper` video, most of those it keeps."""
-HELD_FRAMES_SHARED_BYTES = 128 * 2**20
-"""The same, for each of several workers: in `-j 2` the process tree stays under 1.5 GB
-(bench/ingest_memory.py, docs/benchmarks.md), and the frames past it are resized as kept."""
+for an ingest with one worker: about 3,500 frames of a `paper` video, most of those it keeps. With
+several workers none are held: with 128 MiB each, the `-j 2` tree of a 150-subject cohort peaked at
+1,560 MiB, past the 1.5 GB the memory benchmark holds it under (docs/benchmarks.md)."""
 KEEP_MARGIN = 2
 """With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames
 past those it takes for repeats: the bins choose among the distinct ones, known only after the decode
@@ -275,9 +274,7 @@ def ingest_raw(
         run = run_parallel if fail_fast else run_each
         workers = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
         outcomes = run(
-            _IngestTask(
-                config, write.staging, HELD_FRAMES_BYTES if workers == 1 else HELD_FRAMES_SHARED_BYTES
-            ),
+            _IngestTask(config, write.staging, HELD_FRAMES_BYTES if workers == 1 else 0),
             [(f, hashed[f]) for f in todo],
             [f.name for f in todo],
             jobs=jobs or os.cpu_count() or 1,

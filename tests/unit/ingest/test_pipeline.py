@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sacrum_data.errors import RecordingError
 from sacrum_data.ingest import pipeline
 from sacrum_data.ingest.decode import DecodedFrames, decode_frames
 from sacrum_data.ingest.pipeline import SubjectOutcome, ingest_subject
@@ -213,3 +214,49 @@ def test_without_sidecar_the_clock_is_estimated_from_image_motion(
     off_by = np.abs(truth.col.to_numpy() - rows.col.to_numpy())
     assert off_by.max() <= 1
     assert (off_by == 0).mean() >= 0.98
+
+
+def test_holding_kept_frames_as_cut_out_changes_no_stored_byte(
+    estimated: SubjectOutcome, subject: Subject, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # From image motion the decode keeps every frame where the image slides; `estimated` held them
+    # (the default budget of one worker), this one resizes each as it is kept.
+    held: list[int] = []
+
+    def counting(*args: Any, **kwargs: Any) -> DecodedFrames:
+        decoded = decode_frames(*args, **kwargs)
+        held.append(kwargs["held_bytes"])
+        return decoded
+
+    folder = tmp_path / "S01"
+    shutil.copytree(subject.folder, folder)
+    (sidecar,) = folder.glob("*.timestamps.csv")
+    sidecar.unlink()
+    monkeypatch.setattr(pipeline, "decode_frames", counting)
+    resized = ingest_subject(folder, IngestConfig(frame_size_hw=SMALL_HW), held_bytes=0)
+    assert held == [0]
+    np.testing.assert_array_equal(resized.grid.frames, estimated.grid.frames)
+    pd.testing.assert_frame_equal(resized.grid.frame_rows, estimated.grid.frame_rows)
+    pd.testing.assert_frame_equal(resized.grid.bins, estimated.grid.bins)
+
+
+@pytest.mark.parametrize(("jobs", "subjects", "expected"), [(1, 2, "all"), (2, 1, "all"), (2, 2, 0)])
+def test_only_an_ingest_with_one_worker_holds_kept_frames(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, jobs: int, subjects: int, expected: object
+) -> None:
+    raw = tmp_path / "raw"
+    for i in range(subjects):
+        (raw / f"S0{i + 1}").mkdir(parents=True)
+    budgets: list[int] = []
+
+    def hashed(folders: list[Path], *args: object) -> tuple[dict[Path, None], dict[str, str]]:
+        return dict.fromkeys(folders), {}
+
+    def run(task: Any, items: list[Any], *args: object, **kwargs: object) -> list[object]:
+        budgets.append(task.held_bytes)
+        return [RecordingError("not ingested here")] * len(items)
+
+    monkeypatch.setattr(pipeline, "_hash_subjects", hashed)
+    monkeypatch.setattr(pipeline, "run_each", run)
+    pipeline.ingest_raw(raw, tmp_path / "grids", IngestConfig(), jobs=jobs)
+    assert budgets == [pipeline.HELD_FRAMES_BYTES if expected == "all" else 0]
