@@ -42,7 +42,8 @@ MOTION_STRIDE = 4
 """Image motion is measured on every 4th pixel of every 4th row: cheap, and enough for speckle."""
 CHECKED_FRAMES = 4
 """The first frames are resized whole and their samples compared with the sampler's before it is used;
-every kept frame's sample is compared again (a difference: the pass is made again without sampler)."""
+every frame kept resized is compared again (a difference: the pass is made again without sampler),
+every frame held when it is read (`frame_images`)."""
 READ_AHEAD = 8
 """Decoded frames a video's decode runs ahead of the work on them (a few MB)."""
 
@@ -225,13 +226,13 @@ class _Pass:
                 if keeps is None or keeps(n, frame.pts_ns, moved, shifted):
                     if image is None and images.can_hold():
                         images.hold(n, frame.gray)
-                    else:
-                        if image is None:
-                            image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
-                            if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
-                                raise _SampleMismatchError(
-                                    f"frame {n}'s sampled pixels differ from its resized ones"
-                                )
+                    elif image is None:
+                        image = crop_and_resize(frame.gray, whole, size_hw, out=images.spare())
+                        if not np.array_equal(image[::MOTION_STRIDE, ::MOTION_STRIDE], sampled):
+                            raise _SampleMismatchError(
+                                f"frame {n}'s sampled pixels differ from its resized ones"
+                            )
+                    if image is not None:
                         images.add(n, image)
                 indices.append(frame.index)
                 pts.append(frame.pts_ns)
