@@ -7,7 +7,9 @@ subjects in turn (the same recordings under other ids), runs `sacrum-data ingest
 OUT/grids-N -q -j JOBS` and samples /proc every 0.2 s: the sum of VmRSS (and of Pss, which shares
 pages fairly) over the ingest process and all its descendants (workers, the resource tracker), and the
 parent's own VmRSS; and the largest VmHWM (peak RSS) seen of a single process; and the load average
-before and after. The grids
+before and after. The peaks of the tree and of the parent are also given for each quarter of the run's
+wall time (`*_by_quarter`): subjects are ingested at an even pace, so a tree that grows with the count
+of subjects done shows as rising quarters, one that does not as flat ones. The grids
 are deleted after each count unless --keep. `--pythonpath DIR` runs the sacrum_data found in DIR (e.g.
 an export of an older commit) instead of this tree's.
 """
@@ -67,24 +69,28 @@ def measure(raw: Path, grids: Path, jobs: int, pythonpath: Path | None) -> dict[
     command += ["ingest", str(raw), "--out", str(grids), "-q", "-j", str(jobs)]
     started, load_before = time.perf_counter(), os.getloadavg()
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    peak_rss = peak_pss = peak_parent = largest = 0
+    peak_pss = largest = 0
     most_processes = 0
+    samples: list[tuple[float, int, int]] = []  # (seconds, tree RSS, parent RSS)
     while process.poll() is None:
         pids = _tree(process.pid)
         most_processes = max(most_processes, len(pids))
-        peak_rss = max(peak_rss, sum(_kib(p, "status", "VmRSS:") for p in pids))
+        tree_rss = sum(_kib(p, "status", "VmRSS:") for p in pids)
+        samples.append((time.perf_counter() - started, tree_rss, _kib(process.pid, "status", "VmRSS:")))
         peak_pss = max(peak_pss, sum(_kib(p, "smaps_rollup", "Pss:") for p in pids))
-        peak_parent = max(peak_parent, _kib(process.pid, "status", "VmRSS:"))
         largest = max([largest, *(_kib(p, "status", "VmHWM:") for p in pids)])
         time.sleep(0.2)
     wall_s = time.perf_counter() - started
+    quarters = [[s for s in samples if int(4 * s[0] / wall_s) == q] for q in range(4)]
     stderr = process.stderr.read().decode() if process.stderr else ""
     return {
         "exit_code": process.returncode,
         "wall_s": round(wall_s, 1),
-        "tree_rss_mib": round(peak_rss / 1024),
+        "tree_rss_mib": round(max((s[1] for s in samples), default=0) / 1024),
         "tree_pss_mib": round(peak_pss / 1024),
-        "parent_rss_mib": round(peak_parent / 1024),
+        "parent_rss_mib": round(max((s[2] for s in samples), default=0) / 1024),
+        "tree_rss_mib_by_quarter": [round(max((s[1] for s in q), default=0) / 1024) for q in quarters],
+        "parent_rss_mib_by_quarter": [round(max((s[2] for s in q), default=0) / 1024) for q in quarters],
         "largest_process_hwm_mib": round(largest / 1024),
         "processes": most_processes,
         "load_average_before_after": [round(x, 1) for x in (*load_before, *os.getloadavg())],
