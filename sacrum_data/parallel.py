@@ -6,6 +6,12 @@ parent (Linux: `PR_SET_PDEATHSIG`; elsewhere a thread that watches the parent's 
 parent leaves, normally, by an exception, Ctrl-C or SIGTERM (the CLI turns it into an exception), its
 workers are stopped before it returns; when it is SIGKILLed, they are killed by the kernel.
 
+Between items a process hands the memory its allocator holds free back to the system (glibc's
+`malloc_trim`): else a worker's resident memory crept up over a cohort (decoder and resize threads
+allocate in arenas of their own, and big arrays freed raise glibc's threshold for mapping them
+apart), from 220 to 380 MiB after 16 `paper` subjects, its peak from 630 to 700 MiB; trimmed, 250 and
+630 MiB (docs/benchmarks.md, "Memory of a whole cohort").
+
 Errors: an item's `SacrumDataError` (bad input) is its outcome in `run_each` and stops the run in
 `run_parallel`; any other exception is a bug and stops either, raised in the parent with the worker's
 traceback as its cause. A worker that dies on an item (killed, out of memory) fails that item alone.
@@ -88,10 +94,11 @@ def _run(
     if len(items) != len(names):
         raise ValueError(f"{len(items)} items but {len(names)} names")
     if jobs <= 1 or len(items) <= 1:
-        return [
-            _run_here(task, item, _bind(on_progress, name), keep_going)
-            for item, name in zip(items, names, strict=True)
-        ]
+        outcomes_here = []
+        for item, name in zip(items, names, strict=True):
+            outcomes_here.append(_run_here(task, item, _bind(on_progress, name), keep_going))
+            release_free_memory()
+        return outcomes_here
     outcomes: dict[int, Any] = {}
     pending = deque(range(len(items)))
     with _pool(task, min(jobs, len(items))) as workers:
@@ -243,6 +250,22 @@ def _worker_main(conn: Connection, task: Task[Any], parent_pid: int) -> None:
             conn.send(("done", result))  # pickled before anything is sent: a result that fails is an error
         except Exception as error:
             conn.send(("error", *_picklable(error)))
+        message = result = None
+        release_free_memory()
+
+
+def release_free_memory() -> bool:
+    """Hand the memory the C allocator holds free back to the system (glibc's `malloc_trim(0)`, a few ms);
+    False where the C library has none (macOS, musl)."""
+    trim = getattr(_c_library(), "malloc_trim", None)
+    if trim is None:
+        return False
+    trim(0)
+    return True
+
+
+def _c_library() -> ctypes.CDLL:
+    return ctypes.CDLL(None, use_errno=True)
 
 
 def _picklable(error: Exception) -> tuple[Exception, str]:
@@ -259,8 +282,7 @@ def _picklable(error: Exception) -> tuple[Exception, str]:
 def _die_with_parent(parent_pid: int) -> None:
     """Have the kernel kill this process when its parent dies (Linux), else watch the parent's pid."""
     if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        _c_library().prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     else:
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
     if os.getppid() != parent_pid:  # the parent died before the request was made

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import pandas as pd
 import pyarrow as pa
@@ -108,6 +107,8 @@ def _check_manifest(root: Path, problems: list[Problem]) -> dict[str, Any] | Non
     except DatasetFormatError as exc:
         problems.append(Problem(MANIFEST_NAME, str(exc)))
         return None
+    import jsonschema  # here: 0.1 s of every other command's start (ingest's too) for `validate` alone
+
     validator = jsonschema.Draft202012Validator(read_manifest_schema())
     for error in sorted(validator.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
         where = "/".join(str(p) for p in error.absolute_path) or "(top level)"

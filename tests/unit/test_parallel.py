@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from sacrum_data.errors import RecordingError, SacrumDataError
-from sacrum_data.parallel import WorkerError, run_each, run_parallel
+from sacrum_data.parallel import WorkerError, release_free_memory, run_each, run_parallel
 from sacrum_data.records import ItemProgress
 
 NAMES = [f"S{i:02d}" for i in range(6)]
@@ -38,6 +38,42 @@ class Square:
         if item == 5 and self.die:
             os.kill(os.getpid(), signal.SIGKILL)
         return item * item
+
+
+_KEPT: list[bytearray] = []
+"""Blocks a `Fragment` task keeps, between the ones it frees (in whichever process runs it)."""
+
+
+def _resident_mib() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+@dataclass(frozen=True)
+class Fragment:
+    """Item "fragment" takes 256 MiB in 64 KiB blocks from the C heap, keeps every 16th and frees the rest
+    (the heap holds them, between kept ones); "measure" does nothing. Both return the resident MiB."""
+
+    def __call__(self, item: str, progress: ItemProgress | None) -> float:
+        if item == "fragment":
+            blocks = [bytearray(64 * 1024) for _ in range(4096)]
+            _KEPT.extend(blocks[::16])
+            del blocks
+        return _resident_mib()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not release_free_memory(), reason="glibc only")
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_memory_freed_by_an_item_goes_back_before_the_next(jobs: int) -> None:
+    # With 2 jobs each worker takes one "fragment" first, then a "measure".
+    items = ["fragment", "measure"] if jobs == 1 else ["fragment", "fragment", "measure", "measure"]
+    outcomes = run_parallel(Fragment(), items, NAMES[: len(items)], jobs=jobs, on_progress=None)
+    _KEPT.clear()
+    fragmented = [mib for item, mib in zip(items, outcomes, strict=True) if item == "fragment"]
+    measured = [mib for item, mib in zip(items, outcomes, strict=True) if item == "measure"]
+    assert max(measured) < min(fragmented) - 150, (fragmented, measured)
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
