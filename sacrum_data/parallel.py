@@ -9,7 +9,7 @@ workers are stopped before it returns; when it is SIGKILLed, they are killed by 
 Between items a process hands the memory its allocator holds free back to the system (glibc's
 `malloc_trim`): else a worker's resident memory crept up over a cohort (decoder and resize threads
 allocate in arenas of their own, and big arrays freed raise glibc's threshold for mapping them
-apart), from 220 to 380 MiB after 16 `paper` subjects, its peak from 630 to 700 MiB; trimmed, 250 and
+apart), from 220 to 380 MiB after 16 `paper` subjects, its peak from 640 to 700 MiB; trimmed, 250 and
 630 MiB (docs/benchmarks.md, "Memory of a whole cohort").
 
 Errors: an item's `SacrumDataError` (bad input) is its outcome in `run_each` and stops the run in
@@ -255,8 +255,10 @@ def _worker_main(conn: Connection, task: Task[Any], parent_pid: int) -> None:
 
 
 def release_free_memory() -> bool:
-    """Hand the memory the C allocator holds free back to the system (glibc's `malloc_trim(0)`, a few ms);
-    False where the C library has none (macOS, musl)."""
+    """Hand the memory the C allocator holds free back to the system (glibc's `malloc_trim(0)`: 36 ms for
+    a heap with 480 MiB free in 1 MiB holes); False where the C library has none (macOS, musl, Windows)."""
+    if not sys.platform.startswith("linux"):
+        return False
     trim = getattr(_c_library(), "malloc_trim", None)
     if trim is None:
         return False
