@@ -107,7 +107,7 @@ def _check_manifest(root: Path, problems: list[Problem]) -> dict[str, Any] | Non
     except DatasetFormatError as exc:
         problems.append(Problem(MANIFEST_NAME, str(exc)))
         return None
-    import jsonschema  # here: 0.1 s of every other command's start (ingest's too) for `validate` alone
+    import jsonschema  # here, not on top: 0.1-0.2 s of every command's start, ingest's too
 
     validator = jsonschema.Draft202012Validator(read_manifest_schema())
     for error in sorted(validator.iter_errors(manifest), key=lambda e: [str(p) for p in e.absolute_path]):
