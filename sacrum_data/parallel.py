@@ -250,7 +250,7 @@ def _worker_main(conn: Connection, task: Task[Any], parent_pid: int) -> None:
             conn.send(("done", result))  # pickled before anything is sent: a result that fails is an error
         except Exception as error:
             conn.send(("error", *_picklable(error)))
-        message = result = None
+        message = result = None  # the item and its result freed, so that the trim can return them
         release_free_memory()
 
 

@@ -49,7 +49,9 @@ HELD_FRAMES_BYTES = 512 * 2**20
 """Memory for the frames a decode keeps as cut out, resized only if a bin takes them (`frame_images`),
 for an ingest with one worker: about 3,500 frames of a `paper` video, most of those it keeps. With
 several workers none are held: with 128 MiB each, the `-j 2` tree of a 150-subject cohort peaked at
-1,560 MiB, past the 1.5 GB the memory benchmark holds it under (docs/benchmarks.md)."""
+1,560 MiB, past the 1.5 GB the memory benchmark holds it under (docs/benchmarks.md). That was
+before `parallel` trimmed the workers' freed memory between subjects (the tree holding none fell from
+1,461 to 1,279 MiB); held shares were not measured again since."""
 KEEP_MARGIN = 2
 """With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames
 past those it takes for repeats: the bins choose among the distinct ones, known only after the decode
@@ -272,12 +274,13 @@ def ingest_raw(
         todo = [f for f, s in hashed.items() if s is None or known.get(f.name) != source_hash(s)]
         skipped = tuple(f.name for f in hashed if f not in todo)
         run = run_parallel if fail_fast else run_each
-        workers = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
+        jobs = jobs or os.cpu_count() or 1
+        held = HELD_FRAMES_BYTES if min(jobs, len(todo)) <= 1 else 0  # one worker: `run` stays in process
         outcomes = run(
-            _IngestTask(config, write.staging, HELD_FRAMES_BYTES if workers == 1 else 0),
+            _IngestTask(config, write.staging, held),
             [(f, hashed[f]) for f in todo],
             [f.name for f in todo],
-            jobs=jobs or os.cpu_count() or 1,
+            jobs=jobs,
             on_progress=on_progress,
         )
         done = [o for o in outcomes if isinstance(o, StagedOutcome)]
