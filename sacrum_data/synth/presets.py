@@ -173,14 +173,14 @@ PRESETS: dict[PresetName, Preset] = {
         patient_shift_mm=0.0,
     ),
     # The authors' data, by the one measure of it that does not involve navigation (their stop
-    # classifier: > 99 % on unseen subjects): `hard`'s recordings, with the subjects' spread, the
-    # scanner's spread and the bone shapes calibrated on the trainer's stop classifier
-    # (docs/benchmarks.md, "Calibrating `paper`": the scanner's 0.25 over 5 cohort seeds, session 17).
+    # classifier: > 99 % on unseen subjects): `hard`'s recordings, with the subjects' spread and bone
+    # shapes calibrated on the trainer's stop classifier (docs/benchmarks.md, "Calibrating `paper`").
+    # The scanner's spread at 0.25 won on the direct render but not on ingested recordings (session 17).
     PresetName.PAPER: dataclasses.replace(
         _HARD,
         name=PresetName.PAPER,
         anatomy_variability=0.05,
-        imaging_variability=0.25,
+        imaging_variability=0.5,
         lstv_probability=0.0,
         signatures=SignatureRanges(
             sacrum_inclination_deg=(0.0, 8.0),
