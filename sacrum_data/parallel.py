@@ -9,8 +9,8 @@ workers are stopped before it returns; when it is SIGKILLed, they are killed by 
 Between items a process hands the memory its allocator holds free back to the system (glibc's
 `malloc_trim`): else a worker's resident memory crept up over a cohort (decoder and resize threads
 allocate in arenas of their own, and big arrays freed raise glibc's threshold for mapping them
-apart), from 220 to 380 MiB after 16 `paper` subjects, its peak from 640 to 700 MiB; trimmed, 250 and
-630 MiB (docs/benchmarks.md, "Memory of a whole cohort").
+apart), from 220 to 380 MiB after 16 `paper` subjects, its peak to 700 MiB where one subject alone
+peaks at 630; trimmed, 250 and 630 MiB (docs/benchmarks.md, "Memory of a whole cohort").
 
 Errors: an item's `SacrumDataError` (bad input) is its outcome in `run_each` and stops the run in
 `run_parallel`; any other exception is a bug and stops either, raised in the parent with the worker's
@@ -20,6 +20,7 @@ traceback as its cause. A worker that dies on an item (killed, out of memory) fa
 from __future__ import annotations
 
 import ctypes
+import functools
 import multiprocessing as mp
 import os
 import pickle
@@ -266,6 +267,7 @@ def release_free_memory() -> bool:
     return True
 
 
+@functools.cache
 def _c_library() -> ctypes.CDLL:
     return ctypes.CDLL(None, use_errno=True)
 
