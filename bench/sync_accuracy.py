@@ -88,14 +88,21 @@ def read_motion(inputs: SubjectInputs, config: IngestConfig, cache: Path) -> Mot
         return Motion(saved["pts_ns"], saved["motion"], saved["shift_px"])
 
 
-def measure(folder: Path, truth_root: Path, cache: Path) -> Accuracy:
-    """Estimate one subject's clock from image motion and compare it with the truth."""
-    config = IngestConfig()
+def read_subject(
+    folder: Path, config: IngestConfig, cache: Path
+) -> tuple[SubjectInputs, PoseTrack, SweepLayout, Motion]:
+    """A subject's inputs, probe track, sweeps and (cached) decoded motion, as ingest reads them."""
     inputs = discover_subject(folder)
     settings = resolve(config, inputs.session)
     track = read_probe_track(inputs, settings)
     layout = find_sweeps(track, settings.sweep_config())
-    motion = read_motion(inputs, config, cache)
+    return inputs, track, layout, read_motion(inputs, config, cache)
+
+
+def measure(folder: Path, truth_root: Path, cache: Path) -> Accuracy:
+    """Estimate one subject's clock from image motion and compare it with the truth."""
+    config = IngestConfig()
+    inputs, track, layout, motion = read_subject(folder, config, cache)
     sync = sync_from_motion(
         motion.pts_ns, motion.motion, layout, SyncConfig(accept_low_confidence=True), motion.shift_px, track
     )

@@ -94,7 +94,8 @@ class Inspection:
     sync: str = ""
     crop: str = ""
     latency: str = ""
-    """With recorded frame times: how much earlier image motion puts the images (the grabber's latency)."""
+    """With recorded frame times: the latency they were moved back by, and where the image's slide puts
+    the images."""
     problems: tuple[str, ...] = ()
 
 
@@ -273,20 +274,26 @@ def _with_track(summary: PoseSummary, track: PoseTrack, settings: SubjectSetting
 
 
 def _describe_latency(decoded: DecodedFrames, layout: SweepLayout, track: PoseTrack, sync: SyncResult) -> str:
-    """The image-motion estimate beside the recorded frame times, which stay the ones ingest uses."""
+    """How far before their recorded times the frames were moved, and why; beside it, where the image's
+    slide puts the images (a second estimate, to a few ms where the image slides with the probe)."""
+    if sync.latency_estimated:
+        used = f"{sync.latency_ms:.0f} ms, estimated from the image's motion at the sweeps' edges"
+    elif sync.latency_ms:
+        used = f"{sync.latency_ms:g} ms, given (video_latency_ms)"
+    else:
+        used = "none: the recorded times are kept"
     try:
         estimate = sync_from_motion(
             decoded.pts_ns, decoded.motion, layout, SyncConfig(), decoded.shift_px, track
         )
     except SyncError as error:
-        return f"not estimated from image motion ({error})"
+        return f"{used}; not checked by the image's slide ({error})"
     delay_ms = image_delay_ms(sync, estimate, layout)
     if delay_ms is None:
-        return "not estimated: the image does not slide with the probe"
+        return f"{used}; not checked by the image's slide (the image does not slide with the probe)"
     return (
-        f"image motion puts the images {delay_ms:.0f} ms before the frames' times (the grabber's latency "
-        f"plus how long the scanner's image was on screen); video_latency_ms: {delay_ms:.0f} in "
-        "session.yaml would move the frames there"
+        f"{used}; the image's slide puts the images {delay_ms + sync.latency_ms:.0f} ms before the "
+        "recorded times (the grabber's latency plus how long the scanner's image was on screen)"
     )
 
 

@@ -21,7 +21,12 @@ import numpy as np
 from sacrum_data import __version__
 from sacrum_data.dataset import SourceFile, source_files, source_hash, stage_subject, subjects_write
 from sacrum_data.errors import ConfigError, GridError, RecordingError, SacrumDataError
-from sacrum_data.ingest.clock.choice import clock_is_estimated, recorded_frame_times, time_frames
+from sacrum_data.ingest.clock.choice import (
+    clock_is_estimated,
+    latency_is_estimated,
+    recorded_frame_times,
+    time_frames,
+)
 from sacrum_data.ingest.decode import DecodedFrames, FrameRegion, decode_again, decode_frames, find_region
 from sacrum_data.ingest.discover import FrameSourceKind, SubjectInputs, discover_subject, find_subject_folders
 from sacrum_data.ingest.frame_poses import check_pose_coverage, interpolate_poses
@@ -56,6 +61,10 @@ KEEP_MARGIN = 2
 """With frame times known before decoding, the decode keeps each bin's nearest KEEP_MARGIN x k frames
 past those it takes for repeats: the bins choose among the distinct ones, known only after the decode
 (a miss is decoded again)."""
+LATENCY_KEEP_MARGIN = 3
+"""KEEP_MARGIN where the grabber's latency is still to be estimated: the times known before decoding
+assume a typical one (`LATENCY_GUESS_MS`), and 3 x k frames around it cover latencies from about 0 to
+250 ms at 30 fps."""
 
 __all__ = [
     "IngestConfig",
@@ -92,7 +101,8 @@ def ingest_subject(
         stamps = read_frame_timestamps(inputs.timestamps) if inputs.timestamps is not None else None
         estimated = clock_is_estimated(inputs)
         known = recorded_frame_times(inputs, settings, stamps)
-        keep = _keep_rule(track, layout, known, settings, estimated)
+        margin = LATENCY_KEEP_MARGIN if latency_is_estimated(inputs, settings) else KEEP_MARGIN
+        keep = _keep_rule(track, layout, known, settings, estimated, margin)
         found = region()
     decoded = decode_frames(
         inputs,
@@ -181,9 +191,10 @@ def _keep_rule(
     known_ns: Int64Array | None,
     settings: SubjectSettings,
     estimated: bool,
+    margin: int = KEEP_MARGIN,
 ) -> KeepFrames | None:
     """Which frames' images the decode keeps (`keep_frames`): with frame times known before decoding,
-    each bin's nearest frames, twice as many as it takes (`KEEP_MARGIN`) past those taken for repeats,
+    each bin's nearest frames, `margin` times as many as it takes past those taken for repeats,
     so that the bins' own choice among the distinct ones, known only after the decode, finds them kept;
     with a clock to estimate, those near where the image slides; else all."""
     if known_ns is None:
@@ -196,7 +207,7 @@ def _keep_rule(
     if grid.sampling is not Sampling.NEAREST:
         return KeepFrames(candidates=on_sweeps, on_sweeps=on_sweeps)
     order = bin_order(layout, placement, valid, config.cols)
-    return KeepFrames(order=order, margin=KEEP_MARGIN * grid.frames_per_bin, on_sweeps=on_sweeps)
+    return KeepFrames(order=order, margin=margin * grid.frames_per_bin, on_sweeps=on_sweeps)
 
 
 def _with_chosen_images(

@@ -34,7 +34,8 @@ class SessionSettings:
     """Robot-clock time (ns) of the video's first frame, when the grabber gave no timestamps."""
     video_latency_ms: float | None = None
     """How long before its timestamp a frame's image was acquired (the grabber's latency, e.g. from a
-    temporal calibration); applied to recorded timestamps and to video_start_ns, not to estimates."""
+    temporal calibration); applied to recorded timestamps and to video_start_ns, not to estimates.
+    None: estimated from the image's motion at the sweeps' edges; 0: the recorded times are kept."""
     crop: tuple[int, int, int, int] | None = None
     """The ultrasound image's box on the screen capture: x, y, width, height in pixels."""
     sweeps: int | None = None

@@ -103,7 +103,8 @@ class IngestConfig:
         "Column 0 = the end where the first sweep ends instead of where it starts.", None
     )
     video_latency_ms: float | None = _doc(
-        "Grabber latency: images precede their recorded times by this [default: session.yaml's, else none].",
+        "Grabber latency: images precede their recorded times by this; 0 keeps the recorded times "
+        "[default: session.yaml's, else estimated from the image's motion at the sweeps' edges].",
         None,
     )
     accept_sync: bool = _doc("Use a low-confidence image-motion clock estimate instead of failing.", False)

@@ -77,7 +77,7 @@ def ingested_grid(
 
 def subject_flags(report: SubjectReport, sync: SyncResult, config: IngestConfig) -> list[str]:
     """The subjects row's flags: repeated frames, frames past a bin's edge, an estimated (or weak)
-    clock, gaps in the poses."""
+    clock or latency, gaps in the poses."""
     flags = []
     if report.repeated_bins:
         flags.append("repeated-frames")
@@ -87,6 +87,8 @@ def subject_flags(report: SubjectReport, sync: SyncResult, config: IngestConfig)
         flags.append("clock-estimated")
         if config.accept_sync and sync.confidence < SyncConfig().min_confidence:
             flags.append("clock-low-confidence")
+    elif sync.latency_estimated:
+        flags.append("latency-estimated")
     if report.n_unposed_inside:
         flags.append("pose-gaps")
     return flags

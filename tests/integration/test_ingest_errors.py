@@ -478,15 +478,19 @@ def test_inspect_good_subject(good_raw: Path) -> None:
     assert re.search(candidate, result.output), result.output
     assert len(re.findall(r"^  sweep row \d+: ", result.output, flags=re.MULTILINE)) == 11, result.output
     assert "problem" not in result.output
-    # Beside the sidecar's times, what image motion says of the grabber's latency (the truth: how long
-    # before its capture each frame's image was acquired).
+    # The latency the sidecar's times were moved back by, from the image's motion at the sweeps' edges,
+    # and the image's slide's estimate beside it (the truth: how long before its capture each frame's
+    # image was acquired).
     found = re.search(
-        r"latency: image motion puts the images (-?\d+) ms before the frames' times", result.output
+        r"latency: (-?\d+) ms, estimated from the image's motion at the sweeps' edges; the image's slide "
+        r"puts the images (-?\d+) ms before the recorded times",
+        result.output,
     )
     assert found, result.output
     truth = pd.read_parquet(good_raw / "_truth" / "S01" / "frames.parquet")
     expected_ms = np.median(truth.capture_ns - truth.acquisition_ns) * 1e-6
-    assert abs(int(found[1]) - expected_ms) < 10, (found[1], expected_ms)
+    assert abs(int(found[1]) - expected_ms) < 15, (found[1], expected_ms)
+    assert abs(int(found[2]) - expected_ms) < 10, (found[2], expected_ms)
 
 
 def test_inspect_bad_subject(case: Case) -> None:

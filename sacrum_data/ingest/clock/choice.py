@@ -1,12 +1,15 @@
 """Which clock a subject gets: recorded frame times when the recording has them (sidecar, bag stamps,
-PNG table, PLUS sequence, a start time in session.yaml), else the image-motion estimate; then a known
-latency."""
+PNG table, PLUS sequence, a start time in session.yaml), else the image-motion estimate; then the
+grabber's latency, given or estimated from image motion."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
 from sacrum_data.errors import SyncError
+from sacrum_data.ingest.clock.latency import LATENCY_GUESS_MS, estimate_latency
 from sacrum_data.ingest.clock.motion import sync_from_motion
 from sacrum_data.ingest.clock.recorded import apply_latency, sync_from_start, sync_from_timestamps
 from sacrum_data.ingest.clock.result import SyncConfig, SyncMethod, SyncResult
@@ -24,15 +27,23 @@ def clock_is_estimated(inputs: SubjectInputs) -> bool:
     return not recorded and inputs.session.video_start_ns is None
 
 
+def latency_is_estimated(inputs: SubjectInputs, settings: SubjectSettings) -> bool:
+    """Whether the grabber's latency will be estimated from image motion: recorded frame times of
+    grabbed images (not a PLUS sequence's, which PLUS's own temporal calibration has aligned) and no
+    `video_latency_ms` given."""
+    return settings.video_latency_ms is None and inputs.frame_kind != FrameSourceKind.PLUS
+
+
 def recorded_frame_times(
     inputs: SubjectInputs, settings: SubjectSettings, stamps: Int64Array | None
 ) -> Int64Array | None:
-    """The frames' robot-clock times where they are known before a frame is decoded: a timestamps
-    sidecar's (`stamps`, read already), less a known latency, as `time_frames` gives them; else None."""
+    """The frames' robot-clock times as far as they are known before a frame is decoded: a timestamps
+    sidecar's (`stamps`, read already), less the latency given, or else less a typical one
+    (`LATENCY_GUESS_MS`) where it is still to be estimated; None without a sidecar."""
     if inputs.timestamps is None or stamps is None:
         return None
     times = stamps.astype(np.int64)
-    latency_ms = settings.video_latency_ms
+    latency_ms = LATENCY_GUESS_MS if latency_is_estimated(inputs, settings) else settings.video_latency_ms
     return times - round(latency_ms * 1e6) if latency_ms else times
 
 
@@ -47,17 +58,25 @@ def time_frames(
     """Frame times on the robot clock, by the best method the recording allows (`stamps`: the sidecar's,
     when read already; `track`: the poses, which pin an image-motion estimate at the sweeps' edges).
 
-    Recorded times are capture times; a known grabber latency moves them back to when the images were
-    acquired. An image-motion estimate aligns what the frames show already.
+    Recorded times are capture times; the grabber's latency moves them back to when the images were
+    acquired: `video_latency_ms` where given (0 keeps them), else as the image's motion at the sweeps'
+    edges puts it (`estimate_latency`; where it cannot, the recorded times stay, and a note says why).
+    A PLUS sequence's times are aligned by PLUS already; an image-motion estimate aligns what the frames
+    show.
 
     Raises:
         SyncError: the sidecar does not fit the video, or image motion cannot time it.
     """
     sync = _clock(inputs, decoded, layout, settings, stamps, track)
-    latency_ms = settings.video_latency_ms
-    if not latency_ms or sync.method == SyncMethod.IMAGE_MOTION:
+    if sync.method == SyncMethod.IMAGE_MOTION:
         return sync
-    return apply_latency(sync, decoded.pts_ns, latency_ms, layout)
+    if latency_is_estimated(inputs, settings):
+        estimate = estimate_latency(sync, decoded.motion, layout)
+        if estimate.latency_ms is None:
+            return replace(sync, notes=(*sync.notes, estimate.note))
+        return apply_latency(sync, decoded.pts_ns, estimate.latency_ms, layout, estimate.note)
+    latency_ms = settings.video_latency_ms
+    return apply_latency(sync, decoded.pts_ns, latency_ms, layout) if latency_ms else sync
 
 
 def _clock(

@@ -50,10 +50,10 @@ def sync_from_motion(
                 f"{n_missing} frames dropped by the grabber found from image shifts and put back in time"
             )
     video_s = (pts_ns - pts_ns[0]) * 1e-9
-    image = _image_signal(video_s, motion)
+    image = image_signal(video_s, motion)
     # Twice the margin before the first sweep: the robot's signal must start before any image lag.
     robot_t0 = layout.sweeps[0].start_ns - int(2 * EDGE_S * 1e9)
-    robot = _sweep_signal(layout, robot_t0)
+    robot = sweep_signal(layout, robot_t0)
     lag, ratio = _best_lag(image, robot)
     offset_s = lag * GRID_S + robot_t0 * 1e-9 - pts_ns[0] * 1e-9
     confidence = _overlap_correlation(image, robot, lag)
@@ -205,7 +205,7 @@ def _first_in(
     return float(times[hits[0]]) if hits.size else None
 
 
-def _image_signal(video_s: Float64Array, motion: Float64Array) -> Float64Array:
+def image_signal(video_s: Float64Array, motion: Float64Array) -> Float64Array:
     """Image motion on the uniform grid, robustly normalised; duplicate frames filtered out."""
     smooth = median_of_5(motion.astype(np.float64))
     low, high = np.percentile(smooth, [10, 90])
@@ -216,7 +216,7 @@ def _image_signal(video_s: Float64Array, motion: Float64Array) -> Float64Array:
     return signal - float(signal.mean())
 
 
-def _sweep_signal(layout: SweepLayout, t0_ns: int) -> Float64Array:
+def sweep_signal(layout: SweepLayout, t0_ns: int) -> Float64Array:
     """1 while the probe sweeps, 0 otherwise, on the grid from `t0_ns`."""
     end_s = (layout.sweeps[-1].end_ns - t0_ns) * 1e-9 + 2 * EDGE_S
     grid = np.arange(0.0, end_s, GRID_S)
@@ -234,7 +234,7 @@ def _best_lag(image: Float64Array, robot: Float64Array) -> tuple[int, float]:
     away = np.abs(lags - lags[best]) > EDGE_S / GRID_S
     second = float(corr[away].max()) if away.any() else 0.0
     near = np.abs(lags - lags[best]) <= EDGE_S / GRID_S
-    centre = _plateau_centre(lags[near], corr[near])
+    centre = plateau_centre(lags[near], corr[near])
     return -round(centre), max(second, 0.0) / max(float(corr[best]), 1e-12)
 
 
@@ -299,7 +299,7 @@ def _local_offsets(
         scores = np.array([_window_score(image, robot, a, b, lag + int(d)) for d in shifts])
         if not np.isfinite(scores).any():
             continue
-        d_best = _plateau_centre(shifts, scores)
+        d_best = plateau_centre(shifts, scores)
         offset_s = (lag + d_best) * GRID_S + robot_t0 * 1e-9 - pts0_ns * 1e-9
         centre_robot_s = (sweep.start_ns + sweep.end_ns) / 2 * 1e-9
         times.append(centre_robot_s - offset_s)
@@ -317,7 +317,7 @@ def _window_score(image: Float64Array, robot: Float64Array, a: int, b: int, lag:
     return float(np.dot(piece - piece.mean(), window)) / (hi - lo)
 
 
-def _plateau_centre(shifts: Int64Array, scores: Float64Array) -> float:
+def plateau_centre(shifts: Int64Array, scores: Float64Array) -> float:
     """The middle of the best scores: correlating boxes of unequal width peaks in a plateau, not a point."""
     best = np.nanmax(scores)
     top = shifts[scores >= best - 1e-6 * abs(best)]

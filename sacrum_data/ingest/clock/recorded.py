@@ -35,8 +35,14 @@ def sync_from_start(pts_ns: Int64Array, video_start_ns: int, layout: SweepLayout
     return SyncResult(SyncMethod.SESSION_START, frame_time, offset, frame, 0.0, 1.0)
 
 
-def apply_latency(sync: SyncResult, pts_ns: Int64Array, latency_ms: float, layout: SweepLayout) -> SyncResult:
-    """Recorded frame times moved back by a known grabber latency, the offset found again.
+def apply_latency(
+    sync: SyncResult,
+    pts_ns: Int64Array,
+    latency_ms: float,
+    layout: SweepLayout,
+    estimated_note: str | None = None,
+) -> SyncResult:
+    """Recorded frame times moved back by a grabber's latency, the offset found again.
 
     Recorded times are capture times; a frame's image was acquired `latency_ms` before its time.
 
@@ -45,10 +51,17 @@ def apply_latency(sync: SyncResult, pts_ns: Int64Array, latency_ms: float, layou
         pts_ns: (N,) presentation times as decoded.
         latency_ms: the grabber's latency.
         layout: the sweeps, on the robot clock.
+        estimated_note: how the latency was estimated (`estimate_latency`); None: it was given.
     """
     frame_time = sync.frame_time_ns - round(latency_ms * 1e6)
     frame, offset = clock_offset(pts_ns, frame_time, layout)
-    note = f"frames acquired {latency_ms:g} ms before their recorded times (video_latency_ms)"
+    given = f"frames acquired {latency_ms:g} ms before their recorded times (video_latency_ms)"
     return replace(
-        sync, frame_time_ns=frame_time, offset_ns=offset, offset_frame=frame, notes=(*sync.notes, note)
+        sync,
+        frame_time_ns=frame_time,
+        offset_ns=offset,
+        offset_frame=frame,
+        notes=(*sync.notes, estimated_note or given),
+        latency_ms=latency_ms,
+        latency_estimated=estimated_note is not None,
     )

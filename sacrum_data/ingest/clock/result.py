@@ -57,6 +57,11 @@ class SyncResult:
     pinned_by_slide: bool = False
     """An image-motion estimate pinned where the image's slide matches the probe's travel
     (`find_anchors`), good to a fraction of a frame; else its edges are good to about a frame."""
+    latency_ms: float = 0.0
+    """How far before their recorded times the frames were moved: a grabber's latency, given
+    (`video_latency_ms`) or estimated (`estimate_latency`); 0 for an image-motion estimate."""
+    latency_estimated: bool = False
+    """`latency_ms` was estimated from the image's motion, not given."""
 
 
 def clock_offset(pts_ns: Int64Array, frame_time_ns: Int64Array, layout: SweepLayout) -> tuple[int, int]:

@@ -144,7 +144,11 @@ def test_the_report_says_what_was_done(recorded: SubjectOutcome, subject: Subjec
     assert report.n_posed_frames > 0.9 * report.n_video_frames
     assert (report.crop, report.crop_detected) == (list(IMAGE_BOX_PX), True)
     assert summary["sync_method"] == "timestamps-csv"
-    assert summary["flags"] == []
+    # The sidecar's times were moved back by the grabber's latency, as the image's motion puts it.
+    assert summary["flags"] == ["latency-estimated"]
+    assert report.sync.latency_estimated
+    late_ms = np.median(subject.truth.capture_ns - subject.truth.acquisition_ns) * 1e-6
+    assert abs(report.sync.latency_ms - late_ms) < 1000 / 30, (report.sync.latency_ms, late_ms)
     assert summary["n_video_frames"] == report.n_video_frames
     assert recorded.grid.parameters["frame_size_hw"] == (272, 258)
     assert sorted(s.path.rsplit(".", 1)[-1] for s in recorded.grid.sources) == ["csv", "mcap", "mp4", "yaml"]
@@ -170,8 +174,9 @@ def test_chosen_frames_whose_images_were_not_kept_are_decoded_again(
     np.testing.assert_array_equal(again.grid.frame_rows, recorded.grid.frame_rows)
 
 
-def test_with_known_times_the_decode_keeps_each_bins_nearest_frames_twice_over(
-    recorded: SubjectOutcome, subject: Subject, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("latency_ms", [None, 0.0])
+def test_with_known_times_the_decode_keeps_each_bins_nearest_frames(
+    recorded: SubjectOutcome, subject: Subject, monkeypatch: pytest.MonkeyPatch, latency_ms: float | None
 ) -> None:
     kept: list[int] = []
 
@@ -181,12 +186,15 @@ def test_with_known_times_the_decode_keeps_each_bins_nearest_frames_twice_over(
         return decoded
 
     monkeypatch.setattr(pipeline, "decode_frames", counting)
-    again = ingest_subject(subject.folder, IngestConfig())
-    np.testing.assert_array_equal(again.grid.frames, recorded.grid.frames)
+    again = ingest_subject(subject.folder, IngestConfig(video_latency_ms=latency_ms))
+    if latency_ms is None:
+        np.testing.assert_array_equal(again.grid.frames, recorded.grid.frames)
     (n_kept,) = kept  # one pass: every chosen frame was kept
     chosen = again.grid.frame_rows.source_frame_index.nunique()
-    # Every frame on a sweep: 2,033 of this subject's 3,305 posed frames; each bin's 10 nearest: 1,650.
-    assert chosen <= n_kept <= pipeline.KEEP_MARGIN * ROWS * COLS * K
+    # Every frame on a sweep: 2,033 of this subject's 3,305 posed frames. With the latency given, each
+    # bin's 10 nearest (1,650); with it still to be estimated, its 15 nearest around a typical latency.
+    margin = pipeline.KEEP_MARGIN if latency_ms is not None else pipeline.LATENCY_KEEP_MARGIN
+    assert chosen <= n_kept <= margin * ROWS * COLS * K
 
 
 def test_every_stored_frame_lies_in_its_true_bin(recorded: SubjectOutcome, subject: Subject) -> None:
