@@ -24,8 +24,9 @@ MIN_SWEEP_SHARE = 0.5
 """The share of the sweeps whose start and stop the image must show for an estimate."""
 MAX_ERROR_MS = 30.0
 """The standard error of the estimate (from the spread of its edges) above which it is not used. On the
-23 sidecar subjects of a `paper` cohort it was 4-17 ms (their errors: 7.6 ms rms, 18 ms at worst); edges
-the image does not mark (a probe whose image changes with no sweep) scatter over the 0.4 s searched."""
+45 sidecar subjects of two `paper` cohorts it was 4-17 ms (their errors: 7.5 and 11.3 ms rms, 29 ms at
+worst); edges the image does not mark (an image that changes with no sweep) scatter over the 0.4 s
+searched."""
 NONE_WITHIN_FRAMES = 0.5
 """An estimate within half a frame period of 0 keeps the recorded times: the edges resolve about a frame
 each, so the recording is taken to be stamped when its images were formed (a grabber that stamps
@@ -61,8 +62,8 @@ def estimate_latency(sync: SyncResult, motion: Float64Array, layout: SweepLayout
     half; the latency is the two lags together: the grabber's latency plus how long the scanner's image
     had been on screen when it was grabbed (half the scanner's frame period on average). Any constant
     offset of the grabber's clock from the robot's is in it too. Each edge is good to about a frame
-    (30-65 ms median absolute deviation on `paper`); the mean of the middle half of 18-22 edges to 8 ms
-    rms (their median: 11 ms).
+    (30-65 ms median absolute deviation on `paper`); the mean of the middle half of 18-22 edges to
+    7.5-11.3 ms rms on two `paper` cohorts (`bench/latency_accuracy.py`).
 
     Args:
         sync: a clock from recorded times.

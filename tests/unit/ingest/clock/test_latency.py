@@ -8,13 +8,13 @@ import pytest
 from sacrum_data.ingest.clock import SyncMethod, sync_from_timestamps
 from sacrum_data.ingest.clock.latency import estimate_latency
 from sacrum_data.ingest.sweeps import SweepConfig, find_sweeps
-from tests.unit.ingest.clock.test_sync import EPOCH, _session, _session_trajectory
+from tests.unit.ingest.clock.test_sync import EPOCH, simulated_session, session_trajectory
 
 
 def _frame_changes(frames, seed: int) -> np.ndarray:  # type: ignore[no-untyped-def]
     """Each frame's change from the one before, as decode measures it: large where the probe sweeping
     moved between the two images' acquisitions, speckle noise elsewhere, 0 for a repeated image."""
-    shown = _session_trajectory(seed).sample(frames.acquisition_s)
+    shown = session_trajectory(seed).sample(frames.acquisition_s)
     swept = np.abs(np.diff(shown.y_mm, prepend=shown.y_mm[0])) * shown.in_sweep_motion
     moved = swept > 0.05
     change = np.where(moved, 1.0, 0.05) + np.random.default_rng(seed).normal(0, 0.05, len(moved))
@@ -27,7 +27,7 @@ def test_the_latency_of_recorded_times_is_found_where_the_image_starts_and_stops
     seed: int, slower_ms: int
 ) -> None:
     """`slower_ms`: the grabber's stamps later still (or earlier: a grabber's clock behind the robot's)."""
-    track, frames, _, _ = _session(seed)
+    track, frames, _, _ = simulated_session(seed)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
     stamps = EPOCH + np.round(frames.timestamp_s * 1e9).astype(np.int64) + slower_ms * 10**6
@@ -43,7 +43,7 @@ def test_the_latency_of_recorded_times_is_found_where_the_image_starts_and_stops
 
 
 def test_no_latency_is_estimated_from_motion_that_does_not_follow_the_sweeps() -> None:
-    track, frames, _, motion = _session(0)
+    track, frames, _, motion = simulated_session(0)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(motion)) / 30 * 1e9).astype(np.int64)
     stamps = EPOCH + np.round(frames.timestamp_s * 1e9).astype(np.int64)
@@ -58,7 +58,7 @@ def test_no_latency_is_estimated_from_motion_that_does_not_follow_the_sweeps() -
 
 
 def test_times_stamped_when_the_images_were_formed_are_kept() -> None:
-    track, frames, _, _ = _session(2)
+    track, frames, _, _ = simulated_session(2)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
     stamps = EPOCH + np.round(frames.acquisition_s * 1e9).astype(np.int64)

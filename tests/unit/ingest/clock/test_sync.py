@@ -33,7 +33,7 @@ def _flat(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.zeros_like(x)
 
 
-def _session(seed: int, **changes: object):  # type: ignore[no-untyped-def]
+def simulated_session(seed: int, **changes: object):  # type: ignore[no-untyped-def]
     preset = dataclasses.replace(get_preset("paper"), **changes)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     trajectory = build_trajectory(draw_sweep_plan(rng, preset), preset)
@@ -52,7 +52,7 @@ def _session(seed: int, **changes: object):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("seed", range(4))
 def test_motion_sync_recovers_the_offset_within_a_frame(seed: int) -> None:
-    track, frames, _, motion = _session(seed)
+    track, frames, _, motion = simulated_session(seed)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
     result = sync_from_motion(pts, motion, layout, SyncConfig())
@@ -84,10 +84,10 @@ def _image_slide(frames, shown, layout, seed: int) -> np.ndarray:  # type: ignor
 
 @pytest.mark.parametrize("seed", range(4))
 def test_motion_sync_pinned_where_the_image_slides_with_the_probe_is_within_a_frame(seed: int) -> None:
-    track, frames, _, motion = _session(seed)
+    track, frames, _, motion = simulated_session(seed)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(frames.capture_s)) / 30 * 1e9).astype(np.int64)
-    shown = _session_trajectory(seed).sample(frames.acquisition_s)
+    shown = session_trajectory(seed).sample(frames.acquisition_s)
     shift = _image_slide(frames, shown, layout, seed)
     result = sync_from_motion(pts, motion, layout, SyncConfig(), shift, track)
     assert any("where the image's slide matches the probe's travel" in note for note in result.notes)
@@ -99,13 +99,13 @@ def test_motion_sync_pinned_where_the_image_slides_with_the_probe_is_within_a_fr
         assert abs(np.median(error_ms)) < 1000 / 30, (sweep.row, np.median(error_ms))
 
 
-def _session_trajectory(seed: int):  # type: ignore[no-untyped-def]
+def session_trajectory(seed: int):  # type: ignore[no-untyped-def]
     preset = get_preset("paper")
     return build_trajectory(draw_sweep_plan(np.random.default_rng(seed), preset), preset)
 
 
 def test_motion_sync_refuses_a_video_that_does_not_match() -> None:
-    track, _, _, motion = _session(0)
+    track, _, _, motion = simulated_session(0)
     layout = find_sweeps(track, SweepConfig())
     pts = np.round(np.arange(len(motion)) / 30 * 1e9).astype(np.int64)
     noise = np.random.default_rng(5).random(len(motion))
