@@ -8,7 +8,7 @@ import pytest
 from sacrum_data.ingest.clock import SyncMethod, sync_from_timestamps
 from sacrum_data.ingest.clock.latency import estimate_latency
 from sacrum_data.ingest.sweeps import SweepConfig, find_sweeps
-from tests.unit.ingest.clock.test_sync import EPOCH, simulated_session, session_trajectory
+from tests.unit.ingest.clock.test_sync import EPOCH, session_trajectory, simulated_session
 
 
 def _frame_changes(frames, seed: int) -> np.ndarray:  # type: ignore[no-untyped-def]
