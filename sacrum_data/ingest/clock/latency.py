@@ -11,6 +11,7 @@ import numpy as np
 from sacrum_data.ingest.clock.motion import (
     EDGE_S,
     GRID_S,
+    cross_correlation,
     edge_corrections,
     image_signal,
     plateau_centre,
@@ -122,15 +123,14 @@ def coarse_lag_ns(frame_time_ns: Int64Array, motion: Float64Array, layout: Sweep
         return 0
     image = image_signal(((frame_time_ns[after] - t0) * 1e-9).astype(np.float64), motion[after])
     robot = sweep_signal(layout, t0)
-    n = min(len(image), len(robot))
+    # Entry j of the full correlation pairs image[i + k] with robot[i], k = j - (len(robot) - 1): an
+    # image k grid steps late.
+    corr = cross_correlation(image, robot)
+    if not corr.size:
+        return 0
     reach = round(REACH_S / GRID_S)
     lags = np.arange(-reach, reach + 1)
-    # At lag k the image's grid step i + k meets the robot's step i: an image k steps late.
-    scores = np.array([_overlap_dot(image, robot, int(k), n) for k in lags])
+    index = lags + len(robot) - 1
+    inside = (index >= 0) & (index < len(corr))
+    scores = np.where(inside, corr[np.clip(index, 0, len(corr) - 1)], -np.inf)
     return round(plateau_centre(lags, scores) * GRID_S * 1e9)
-
-
-def _overlap_dot(image: Float64Array, robot: Float64Array, k: int, n: int) -> float:
-    """The dot product of image[i + k] and robot[i] over the i where both lie in their first n steps."""
-    start, stop = max(0, -k), n - max(0, k)
-    return float(np.dot(image[start + k : stop + k], robot[start:stop]))
